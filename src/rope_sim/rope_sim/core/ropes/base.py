@@ -1,0 +1,137 @@
+"""The interface every rope model implements, and what the world hands it.
+
+A rope lives between an anchor (a point fixed to a body: the level's static
+body, or a moving one) and the avatar's centre. The world calls, per substep:
+``pre_substep(h)`` before ``space.step(h)`` (explicit forces) and
+``post_substep(h)`` after it (constraint projection, wrapping). Reeling changes
+the rest length between frames. ``remove()`` takes every body, shape and
+constraint the rope added back out of the space.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Mapping
+
+import numpy as np
+import pymunk
+
+# Collision categories (pymunk ShapeFilter bits).
+CAT_LEVEL = 0b0001
+CAT_AVATAR = 0b0010
+CAT_ROPE = 0b0100
+CAT_OBJECT = 0b1000
+# Rope points touch blocks and level objects, never the avatar or each other.
+ROPE_FILTER = pymunk.ShapeFilter(group=1, categories=CAT_ROPE, mask=CAT_LEVEL | CAT_OBJECT)
+# What a fired ray (and a wrapping rope) can attach to.
+SOLID_MASK = CAT_LEVEL | CAT_OBJECT
+
+
+@dataclass
+class Anchor:
+    """A point fixed to a body, given in the body's local frame."""
+
+    body: pymunk.Body
+    local: tuple[float, float]
+
+    @staticmethod
+    def at(body: pymunk.Body, world_point) -> "Anchor":
+        p = body.world_to_local(tuple(map(float, world_point)))
+        return Anchor(body, (p.x, p.y))
+
+    def world(self) -> np.ndarray:
+        p = self.body.local_to_world(self.local)
+        return np.array((p.x, p.y))
+
+    def velocity(self) -> np.ndarray:
+        v = self.body.velocity_at_local_point(self.local)
+        return np.array((v.x, v.y))
+
+    @property
+    def is_static(self) -> bool:
+        return self.body.body_type == pymunk.Body.STATIC
+
+
+@dataclass
+class RopeContext:
+    """What a rope needs from the world, without depending on World itself."""
+
+    space: pymunk.Space
+    avatar: pymunk.Body
+    params: Callable[[], Mapping[str, Any]]  # the current parameter values
+    corners: Any = None  # CornerIndex of the level (straight rope), see corners.py
+    emit: Callable[..., None] = lambda kind, **data: None  # world event sink
+    bounds: tuple[float, float, float, float] = (-1e9, -1e9, 1e9, 1e9)  # x0, y0, x1, y1
+    extra: dict = field(default_factory=dict)
+
+
+class Rope(ABC):
+    """Common interface of the rope models (spring, rigid, straight)."""
+
+    kind: ClassVar[str]
+
+    def __init__(self, ctx: RopeContext, anchor: Anchor, rest_length: float):
+        self.ctx = ctx
+        self.anchor = anchor
+        self.tension = 0.0  # N, at the avatar end, from the last substep
+
+    # --- stepping -------------------------------------------------------------
+    def pre_substep(self, h: float) -> None:
+        """Before space.step(h): explicit forces, if the model has any."""
+
+    @abstractmethod
+    def post_substep(self, h: float) -> None:
+        """After space.step(h): project constraints, update velocities."""
+
+    def post_frame(self, dt: float) -> None:
+        """Once per frame after the substeps (bookkeeping, events)."""
+
+    # --- control --------------------------------------------------------------
+    @property
+    @abstractmethod
+    def rest_length(self) -> float:
+        """Total rest length from the anchor to the avatar, metres."""
+
+    @abstractmethod
+    def set_rest_length(self, length: float) -> None:
+        """Reel to a new total rest length (already clamped by the world)."""
+
+    def apply_params(self, params: Mapping[str, Any]) -> None:
+        """Live parameter changes (stiffness, damping, gravity is the space's)."""
+
+    # --- state ----------------------------------------------------------------
+    @abstractmethod
+    def points(self) -> np.ndarray:
+        """(k, 2) array of the rope's points from the anchor to the avatar."""
+
+    @property
+    def length(self) -> float:
+        """Current geometric length along the rope, metres."""
+        p = self.points()
+        return float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+
+    def energy(self, gravity: float) -> float:
+        """Kinetic + gravitational + elastic energy of the rope's own bodies (J)."""
+        return 0.0
+
+    def fault(self) -> str | None:
+        """A reason string when the rope's state is non-finite or exploding."""
+        p = self.points()
+        if not np.all(np.isfinite(p)):
+            return "non-finite rope state"
+        x0, y0, x1, y1 = self.ctx.bounds
+        if np.any(p[:, 0] < x0) or np.any(p[:, 0] > x1) or np.any(p[:, 1] < y0) or np.any(p[:, 1] > y1):
+            return "rope left the level"
+        return None
+
+    @property
+    def body_count(self) -> int:
+        return 0
+
+    @property
+    def constraint_count(self) -> int:
+        return 0
+
+    @abstractmethod
+    def remove(self) -> None:
+        """Take everything this rope added out of the space."""

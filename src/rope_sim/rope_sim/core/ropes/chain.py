@@ -1,0 +1,276 @@
+"""Chain ropes: a series of point masses from the anchor to the avatar.
+
+The interior points are pymunk bodies with circle shapes, so pymunk integrates
+gravity and resolves their contacts with blocks and level objects; after each
+substep the chain's lengths are projected exactly (chain_solver.project) and
+the velocities follow the corrected positions (position-based dynamics). The
+state crosses between pymunk and numpy through pymunk's batch API, one call
+each way per substep, so no Python loop runs over the points in the step.
+
+Spring rope: compliant segments, compliance = l / EA per segment (XPBD), plus
+implicit axial damping; or the prototype's explicit force law as reference.
+Rigid rope: balls about one spacing in diameter, inextensible segments.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+import pymunk
+import pymunk.batch as pb
+
+from . import chain_solver
+from .base import ROPE_FILTER, Anchor, Rope, RopeContext
+
+_FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
+_FIELDS_ID = pb.BodyFields.BODY_ID | _FIELDS
+TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
+
+
+class BodyMirror:
+    """Reads and writes chosen bodies' positions and velocities in one batch call.
+
+    Keeps an index of where each chosen body sits in pymunk's native body order;
+    the index is rebuilt only when that order changes (bodies added, removed,
+    put to sleep or woken).
+    """
+
+    def __init__(self, space: pymunk.Space):
+        self.space = space
+        self._read = pb.Buffer()
+        self._ids_all: np.ndarray | None = None
+        self._want: np.ndarray = np.zeros(0, dtype=np.int64)
+        self._index: np.ndarray = np.zeros(0, dtype=np.intp)
+        self.data = np.zeros((0, 4))  # all bodies: px, py, vx, vy
+
+    def choose(self, bodies: list[pymunk.Body]) -> None:
+        self._want = np.array([b.id for b in bodies], dtype=np.int64)
+        self._ids_all = None
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities of the chosen bodies, as complex arrays x + iy."""
+        buf = self._read
+        buf.clear()
+        pb.get_space_bodies(self.space, _FIELDS_ID, buf)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.int64)
+        self.data = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4).copy()
+        if self._ids_all is None or ids.shape != self._ids_all.shape or not np.array_equal(ids, self._ids_all):
+            self._ids_all = ids.copy()
+            where = {int(i): k for k, i in enumerate(ids)}
+            # A chosen body missing here is asleep: the caller keeps bodies awake.
+            self._index = np.array([where[int(i)] for i in self._want], dtype=np.intp)
+        rows = self.data[self._index]
+        return rows[:, 0] + 1j * rows[:, 1], rows[:, 2] + 1j * rows[:, 3]
+
+    def write(self, z: np.ndarray, v: np.ndarray) -> None:
+        idx = self._index
+        self.data[idx, 0] = z.real
+        self.data[idx, 1] = z.imag
+        self.data[idx, 2] = v.real
+        self.data[idx, 3] = v.imag
+        out = pb.Buffer()
+        out.set_float_buf(self.data.ravel())
+        pb.set_space_bodies(self.space, _FIELDS, out)
+
+
+class ChainRope(Rope):
+    """Shared machinery of the spring and rigid ropes."""
+
+    radius_factor = 0.25  # point radius as a fraction of the spacing
+    max_radius = 0.05
+    compliant = True
+
+    def __init__(self, ctx: RopeContext, anchor: Anchor, rest_length: float, params: Mapping[str, Any]):
+        super().__init__(ctx, anchor, rest_length)
+        spacing = float(params["rope.segment_length"])
+        n = max(1, int(round(rest_length / spacing)))
+        self.spacing = rest_length / n
+        self.node_mass = float(params["rope.mass"]) / n  # constant linear density while reeling
+        self.radius = min(self.radius_factor * self.spacing, self.max_radius)
+        self.rest = np.full(n, rest_length / n)
+        self.method = "xpbd"
+        self._stiffness = float(params["rope.stiffness"])
+        self._damping = float(params["rope.damping"])
+        self.bodies: list[pymunk.Body] = []
+        self.shapes: list[pymunk.Shape] = []
+        a = anchor.world()
+        av = ctx.avatar
+        b = np.array((av.position.x, av.position.y))
+        va = anchor.velocity()
+        vb = np.array((av.velocity.x, av.velocity.y))
+        for i in range(1, n):
+            f = i / n
+            self._add_node(len(self.bodies), a + f * (b - a), va + f * (vb - va))
+        self.mirror = BodyMirror(ctx.space)
+        self._rechoose()
+        self._x = np.array([complex(*a)] + [complex(*bd.position) for bd in self.bodies] + [complex(*b)])
+        self._v = np.zeros_like(self._x)
+
+    # --- bodies -------------------------------------------------------------------
+    def _add_node(self, index: int, pos, vel) -> None:
+        body = pymunk.Body(self.node_mass, float("inf"))
+        body.position = (float(pos[0]), float(pos[1]))
+        body.velocity = (float(vel[0]), float(vel[1]))
+        shape = pymunk.Circle(body, self.radius)
+        shape.filter = ROPE_FILTER
+        shape.friction = 0.4
+        shape.elasticity = 0.0
+        self.ctx.space.add(body, shape)
+        self.bodies.insert(index, body)
+        self.shapes.insert(index, shape)
+
+    def _remove_node(self, index: int) -> None:
+        body, shape = self.bodies.pop(index), self.shapes.pop(index)
+        self.ctx.space.remove(shape, body)
+
+    def _rechoose(self) -> None:
+        self.mirror.choose(self.bodies + [self.ctx.avatar])
+        self._w = np.concatenate(([0.0], np.full(len(self.bodies), 1.0 / self.node_mass),
+                                  [1.0 / self.ctx.avatar.mass]))
+
+    # --- state exchange -----------------------------------------------------------
+    def _gather(self) -> tuple[np.ndarray, np.ndarray]:
+        x, v = self.mirror.read()
+        a, va = self.anchor.world(), self.anchor.velocity()
+        return np.concatenate(([complex(a[0], a[1])], x)), np.concatenate(([complex(va[0], va[1])], v))
+
+    def _scatter(self, x: np.ndarray, v: np.ndarray) -> None:
+        self.mirror.write(x[1:], v[1:])
+        self._x, self._v = x, v
+
+    def _weights(self) -> np.ndarray:
+        w = self._w
+        w[-1] = 1.0 / self.ctx.avatar.mass  # avatar.mass is a live parameter
+        if not self.anchor.is_static:
+            body = self.anchor.body
+            w[0] = 0.0 if body.body_type == pymunk.Body.KINEMATIC else 1.0 / body.mass
+        return w
+
+    # --- stepping -------------------------------------------------------------------
+    def pre_substep(self, h: float) -> None:
+        if self.method != "explicit":
+            return
+        x, v = self._gather()
+        k = self._stiffness / self.rest
+        b = self._damping / self.rest
+        f = chain_solver.explicit_forces(x, v, self.rest, k, b)
+        w = self._weights()
+        v = v + h * f * w
+        self._scatter(x, v)
+        self.tension = float(max(k[-1] * (abs(x[-1] - x[-2]) - self.rest[-1]), 0.0))
+
+    def post_substep(self, h: float) -> None:
+        if self.method == "explicit":
+            self._x, self._v = self._gather()
+            return
+        x, v = self._gather()
+        w = self._weights()
+        if self.compliant:
+            alpha_t = self.rest / self._stiffness / (h * h)
+        else:
+            alpha_t = np.zeros_like(self.rest)
+        lam = np.zeros_like(self.rest)
+        iterations = int(self.ctx.params()["physics.iterations"])
+        xn, _, self.passes = chain_solver.project(x, w, self.rest, alpha_t, lam, iterations,
+                                                  TOLERANCE * self.spacing)
+        v = v + (xn - x) / h
+        if self.compliant and self._damping > 0.0:
+            v = chain_solver.damp(v, xn, w, h * self._damping / self.rest)
+        self._scatter(xn, v)
+        self.tension = float(lam[-1] / (h * h))
+        self.anchor_tension = float(lam[0] / (h * h))
+
+    # --- control --------------------------------------------------------------------
+    @property
+    def rest_length(self) -> float:
+        return float(self.rest.sum())
+
+    def set_rest_length(self, length: float) -> None:
+        delta = length - self.rest.sum()
+        if delta == 0.0:
+            return
+        rest = self.rest.copy()
+        rest[-1] += delta
+        x, v = self._x, self._v
+        changed = False
+        # Reel in: fold the avatar-end point into its neighbour once its segment is short.
+        while len(rest) > 1 and rest[-1] < 0.5 * self.spacing:
+            rest[-2] += rest[-1]
+            rest = rest[:-1]
+            self._remove_node(len(self.bodies) - 1)
+            x = np.concatenate((x[:-2], x[-1:]))
+            v = np.concatenate((v[:-2], v[-1:]))
+            changed = True
+        # Reel out: pay out a new point next to the avatar once its segment is long.
+        while rest[-1] > 1.5 * self.spacing:
+            p0, p1 = x[-2], x[-1]
+            f = min(self.spacing / max(abs(p1 - p0), 1e-9), 1.0)
+            pos = p0 + f * (p1 - p0)
+            vel = v[-2] + f * (v[-1] - v[-2])
+            self._add_node(len(self.bodies), (pos.real, pos.imag), (vel.real, vel.imag))
+            x = np.concatenate((x[:-1], [pos], x[-1:]))
+            v = np.concatenate((v[:-1], [vel], v[-1:]))
+            rest = np.concatenate((rest[:-1], [self.spacing, rest[-1] - self.spacing]))
+            changed = True
+        self.rest = rest
+        if changed:
+            self._rechoose()
+            self._x, self._v = x, v
+
+    def apply_params(self, params: Mapping[str, Any]) -> None:
+        self._stiffness = float(params["rope.stiffness"])
+        self._damping = float(params["rope.damping"])
+
+    # --- state ------------------------------------------------------------------------
+    def points(self) -> np.ndarray:
+        x = np.column_stack((self._x.real, self._x.imag))
+        x[0] = self.anchor.world()
+        av = self.ctx.avatar.position
+        x[-1] = (av.x, av.y)
+        return x
+
+    def energy(self, gravity: float) -> float:
+        x, v = self._x[1:-1], self._v[1:-1]
+        kinetic = 0.5 * self.node_mass * float(np.sum(v.real ** 2 + v.imag ** 2))
+        potential = self.node_mass * gravity * float(np.sum(x.imag))
+        elastic = 0.0
+        if self.compliant:
+            stretch = np.abs(np.diff(self._x)) - self.rest
+            elastic = 0.5 * float(np.sum(self._stiffness / self.rest * stretch * stretch))
+        return kinetic + potential + elastic
+
+    def fault(self) -> str | None:
+        reason = super().fault()
+        if reason is None and self._v.size and float(np.max(np.abs(self._v))) > 1e3:
+            reason = "rope speed above 1000 m/s (energy spike)"
+        return reason
+
+    @property
+    def body_count(self) -> int:
+        return len(self.bodies)
+
+    @property
+    def constraint_count(self) -> int:
+        return len(self.rest)
+
+    def remove(self) -> None:
+        for shape, body in zip(self.shapes, self.bodies):
+            self.ctx.space.remove(shape, body)
+        self.bodies.clear()
+        self.shapes.clear()
+
+
+class SpringRope(ChainRope):
+    kind = "spring"
+
+    def __init__(self, ctx, anchor, rest_length, params):
+        super().__init__(ctx, anchor, rest_length, params)
+        self.method = str(params.get("rope.spring_method", "xpbd"))
+
+
+class RigidRope(ChainRope):
+    kind = "rigid"
+    radius_factor = 0.45  # balls about one spacing in diameter
+    max_radius = 1.0
+    compliant = False
+

@@ -1,0 +1,320 @@
+"""The World: a level, the avatar, at most one rope, and a fixed-step clock.
+
+``World.step()`` runs one frame of 1/``physics.rate`` seconds in named stages,
+in order (as Box2D's b2World_Step does):
+
+1. commands: jump and reel from the held input;
+2. substeps: avatar control -> rope forces -> ``space.step(h)`` -> rope projection;
+3. bookkeeping: ground contacts, rope events, breaking, fault detection.
+
+Everything a user can do goes through a method here (``set_input``, ``fire``,
+``release``, ``set_params``, ``reset``), so the scenario runner, the ROS nodes
+and the replay tool drive the same code. Nothing here imports ROS or Rerun.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import numpy as np
+import pymunk
+
+from .avatar import Avatar
+from .level import Level
+from .params import core_defaults, validate_updates
+from .ropes import ROPE_TYPES
+from .ropes.base import CAT_LEVEL, SOLID_MASK, Anchor, RopeContext
+
+INPUT_LIMIT = 1e3  # |input| above this is garbage, not a stronger press
+ATTACH_TOLERANCE = 0.05  # m: how far from a solid surface rope_at_start may put an anchor
+
+
+@dataclass
+class FireResult:
+    ok: bool
+    reason: str  # "" when ok
+    direction: tuple[float, float]
+    anchor: tuple[float, float] | None = None
+    length: float | None = None
+
+    def message(self) -> str:
+        if self.ok:
+            return (f"attached at ({self.anchor[0]:.3f}, {self.anchor[1]:.3f}) m, "
+                    f"length {self.length:.3f} m")
+        return f"rejected: {self.reason}"
+
+
+@dataclass
+class WorldOptions:
+    """Switches for the work a scene may skip; the benchmarks compare them on and off."""
+
+    merge_tiles: bool = True  # few merged static shapes instead of one per tile
+    allow_sleep: bool = True  # a resting avatar (without a rope) may sleep
+    corner_query: str = "grid"  # straight rope: 'grid' spatial query or 'scan' of all corners
+
+
+class World:
+    def __init__(self, level: Level, params: Mapping[str, Any] | None = None,
+                 avatar_start: tuple[float, float] | None = None, options: WorldOptions | None = None):
+        self.level = level
+        self.options = options or WorldOptions()
+        self._params = validate_updates(core_defaults(), dict(params or {}))
+        self.space = pymunk.Space()
+        self.space.collision_slop = 0.002  # metres (pymunk's default 0.1 is pixel-scale)
+        self.space.iterations = 10
+        self.space.gravity = (0.0, -self._params["gravity"])
+        self._add_level_shapes()
+        self.spawn = tuple(map(float, avatar_start)) if avatar_start is not None else tuple(level.spawn)
+        self.avatar = Avatar(self.space, self.spawn, self._params["avatar.size"], self._params["avatar.mass"])
+        self.rope = None
+        self.t = 0.0
+        self.steps = 0
+        self._move = (0.0, 0.0)
+        self._jump = False
+        self._events: list[dict] = []
+        self.last_fire: dict | None = None  # for drawing the aim line
+        self._corners = None
+        self.bounds = (-1.0, -1.0, level.width + 1.0, level.height + 1.0)
+        self._update_sleep()
+        self.baseline_counts = self.counts()
+
+    # --- construction -----------------------------------------------------------
+    def _add_level_shapes(self) -> None:
+        blocks = self.level.blocks if self.options.merge_tiles else self.level.tile_blocks()
+        filt = pymunk.ShapeFilter(categories=CAT_LEVEL)
+        body = self.space.static_body
+        shapes = []
+        for b in blocks:
+            s = pymunk.Poly(body, [(b.x0, b.y0), (b.x1, b.y0), (b.x1, b.y1), (b.x0, b.y1)])
+            s.friction = 0.8
+            s.elasticity = 0.0
+            s.filter = filt
+            shapes.append(s)
+        self.space.add(*shapes)
+        self.level_shapes = shapes
+
+    @property
+    def corners(self):
+        if self._corners is None:
+            from .corners import CornerIndex
+            self._corners = CornerIndex(self.level.corners(), self.level.tile_size,
+                                        scan=self.options.corner_query == "scan")
+        return self._corners
+
+    # --- parameters -------------------------------------------------------------
+    @property
+    def params(self) -> Mapping[str, Any]:
+        return MappingProxyType(self._params)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self._params["physics.rate"]
+
+    def set_params(self, updates: Mapping[str, Any]) -> list[str]:
+        """Validate and apply parameter changes, all or nothing (ParamError on reject)."""
+        merged = validate_updates(self._params, updates)
+        changed = [k for k in updates if merged[k] != self._params[k]]
+        self._params = merged
+        self.space.gravity = (0.0, -merged["gravity"])
+        self.avatar.mass = merged["avatar.mass"]
+        if self.rope is not None:
+            self.rope.apply_params(merged)
+        for name in changed:
+            self._emit("param_changed", name=name, value=merged[name])
+        return changed
+
+    # --- input --------------------------------------------------------------------
+    def set_input(self, move_x: float = 0.0, move_y: float = 0.0, jump: bool = False) -> str | None:
+        """Set the held input. Returns None, or why the input was ignored (it then changes nothing)."""
+        try:
+            mx, my = float(move_x), float(move_y)
+        except (TypeError, ValueError):
+            return f"input is not numeric: {move_x!r}, {move_y!r}"
+        if not (math.isfinite(mx) and math.isfinite(my)):
+            return f"non-finite input ({mx}, {my})"
+        if abs(mx) > INPUT_LIMIT or abs(my) > INPUT_LIMIT:
+            return f"input out of range ({mx:g}, {my:g}); expected -1..1"
+        self._move = (max(-1.0, min(1.0, mx)), max(-1.0, min(1.0, my)))
+        self._jump = bool(jump)
+        return None
+
+    @property
+    def move(self) -> tuple[float, float]:
+        return self._move
+
+    def aim(self) -> tuple[float, float]:
+        """Unit fire direction: the held arrows (8 directions), else the facing."""
+        sx = (self._move[0] > 0.5) - (self._move[0] < -0.5)
+        sy = (self._move[1] > 0.5) - (self._move[1] < -0.5)
+        if sx == 0 and sy == 0:
+            return (float(self.avatar.facing), 0.0)
+        n = math.hypot(sx, sy)
+        return (sx / n, sy / n)
+
+    # --- rope commands --------------------------------------------------------------
+    def fire(self) -> FireResult:
+        """Fire a rope along aim(); replaces an existing rope when it attaches."""
+        d = self.aim()
+        p = self.avatar.body.position
+        start = (p.x, p.y)
+        lo, hi = self._params["rope.min_length"], self._params["rope.max_length"]
+        reach = max(hi, self.level.width + self.level.height) * 2.0
+        end = (start[0] + d[0] * reach, start[1] + d[1] * reach)
+        hit = self.space.segment_query_first(start, end, 0.0, pymunk.ShapeFilter(mask=SOLID_MASK))
+        self.last_fire = {"t": self.t, "start": start,
+                          "end": (start[0] + d[0] * hi, start[1] + d[1] * hi), "hit": None}
+        if hit is None:
+            return self._reject(d, "nothing hit")
+        dist = hit.alpha * reach
+        if dist > hi:
+            return self._reject(d, f"too far: first block at {dist:.2f} m, max_length {hi:g} m")
+        if dist < lo:
+            return self._reject(d, f"too near: first block at {dist:.2f} m, min_length {lo:g} m")
+        point = (hit.point.x, hit.point.y)
+        self.last_fire["hit"] = point
+        if self.rope is not None:
+            self.release(reason="replaced")
+        self._attach(Anchor.at(hit.shape.body, point), dist)
+        return FireResult(True, "", d, point, dist)
+
+    def attach(self, anchor_point) -> FireResult:
+        """Create a rope from the avatar to a point on a solid surface (scenario ``rope_at_start``)."""
+        ax, ay = map(float, anchor_point)
+        q = self.space.point_query_nearest((ax, ay), ATTACH_TOLERANCE, pymunk.ShapeFilter(mask=SOLID_MASK))
+        p = self.avatar.body.position
+        d = (ax - p.x, ay - p.y)
+        dist = math.hypot(*d)
+        if q is None:
+            return self._reject(d, f"anchor ({ax}, {ay}) is not on a block's surface")
+        if dist < 1e-3:
+            return self._reject(d, "anchor coincides with the avatar")
+        if self.rope is not None:
+            self.release(reason="replaced")
+        self._attach(Anchor.at(q.shape.body, (ax, ay)), dist)
+        return FireResult(True, "", (d[0] / dist, d[1] / dist), (ax, ay), dist)
+
+    def _reject(self, d, reason: str) -> FireResult:
+        self._emit("rope_rejected", reason=reason, direction=list(d))
+        return FireResult(False, reason, tuple(d))
+
+    def _attach(self, anchor: Anchor, length: float) -> None:
+        kind = self._params["rope.type"]
+        ctx = RopeContext(space=self.space, avatar=self.avatar.body, params=lambda: self._params,
+                          corners=self.corners if kind == "straight" else None,
+                          emit=self._emit, bounds=self.bounds)
+        self.avatar.body.activate()
+        self.rope = ROPE_TYPES[kind](ctx, anchor, length, self._params)
+        self._update_sleep()
+        a = anchor.world()
+        self._emit("rope_attached", type=kind, anchor=[float(a[0]), float(a[1])], length=float(length))
+
+    def release(self, reason: str = "released") -> bool:
+        """Remove the rope; the avatar keeps its momentum. False when there was none."""
+        if self.rope is None:
+            return False
+        self.rope.remove()
+        self.rope = None
+        self._update_sleep()
+        self._emit("rope_released", reason=reason)
+        return True
+
+    def reset(self) -> None:
+        """Respawn the avatar at the spawn point and remove the rope."""
+        if self.rope is not None:
+            self.release(reason="reset")
+        self.avatar.remove()
+        self.avatar = Avatar(self.space, self.spawn, self._params["avatar.size"], self._params["avatar.mass"])
+        self._move, self._jump = (0.0, 0.0), False
+        self._emit("reset", position=list(self.spawn))
+
+    def _update_sleep(self) -> None:
+        # pymunk knows nothing of our rope constraints: nothing may sleep while a rope exists.
+        asleep_ok = self.options.allow_sleep and self.rope is None
+        self.space.sleep_time_threshold = 0.5 if asleep_ok else float("inf")
+
+    # --- stepping -------------------------------------------------------------------
+    def step(self, frames: int = 1) -> None:
+        for _ in range(frames):
+            self._step_frame()
+
+    def _step_frame(self) -> None:
+        p = self._params
+        dt = 1.0 / p["physics.rate"]
+        n = p["physics.substeps"]
+        h = dt / n
+        rope = self.rope
+        # 1. commands
+        if self._jump:
+            self.avatar.jump(p)
+        if rope is not None and self._move[1] != 0.0:
+            target = rope.rest_length + self._move[1] * p["rope.reel_speed"] * dt
+            rope.set_rest_length(min(max(target, p["rope.min_length"]), p["rope.max_length"]))
+        # 2. substeps
+        on_rope = rope is not None
+        for _ in range(n):
+            self.avatar.control(h, self._move[0], p, on_rope)
+            if rope is not None:
+                rope.pre_substep(h)
+            self.space.step(h)
+            if rope is not None:
+                rope.post_substep(h)
+        # 3. bookkeeping
+        self.avatar.update_contacts()
+        self.t += dt
+        self.steps += 1
+        if rope is not None:
+            rope.post_frame(dt)
+            self._check_rope(rope)
+        self._check_avatar()
+
+    def _check_rope(self, rope) -> None:
+        limit = self._params["rope.break_tension"]
+        if limit > 0.0 and rope.tension > limit:
+            tension = rope.tension
+            self.release(reason="snapped")
+            self._emit("rope_snapped", tension=float(tension), break_tension=float(limit))
+            return
+        reason = rope.fault()
+        if reason is not None:
+            self.release(reason="fault")
+            self._emit("rope_fault", reason=reason)
+
+    def _check_avatar(self) -> None:
+        p, v = self.avatar.body.position, self.avatar.body.velocity
+        x0, y0, x1, y1 = self.bounds
+        bad = not all(map(math.isfinite, (p.x, p.y, v.x, v.y)))
+        if bad or not (x0 <= p.x <= x1 and y0 <= p.y <= y1):
+            self._emit("avatar_fault", reason="non-finite avatar state" if bad else "avatar left the level")
+            self.reset()
+
+    # --- state ------------------------------------------------------------------------
+    def _emit(self, kind: str, **data) -> None:
+        self._events.append({"t": self.t, "kind": kind, **data})
+
+    def pop_events(self) -> list[dict]:
+        events, self._events = self._events, []
+        return events
+
+    def energy(self) -> float:
+        """Total mechanical energy of avatar and rope (J), potential energy from y = 0."""
+        g = self._params["gravity"]
+        b = self.avatar.body
+        e = 0.5 * b.mass * (b.velocity.x ** 2 + b.velocity.y ** 2) + b.mass * g * b.position.y
+        if self.rope is not None:
+            e += self.rope.energy(g)
+        return float(e)
+
+    def counts(self) -> dict[str, int]:
+        return {"bodies": len(self.space.bodies), "shapes": len(self.space.shapes),
+                "constraints": len(self.space.constraints)}
+
+    def sample(self) -> dict:
+        """The state in the scenario output's sample format."""
+        rope = None
+        if self.rope is not None:
+            r = self.rope
+            rope = {"type": r.kind, "points": np.asarray(r.points()).tolist(), "length": float(r.length),
+                    "rest_length": float(r.rest_length), "tension": float(r.tension)}
+        return {"t": self.t, "avatar": self.avatar.state().as_dict(), "rope": rope}
