@@ -74,6 +74,10 @@ class World:
         self._move = (0.0, 0.0)
         self._jump = False
         self._events: list[dict] = []
+        # Commands since the last step, and those the last step ran with: what a recording
+        # needs to re-simulate a session exactly (see replay).
+        self._actions: list[list] = []
+        self.last_commands: dict = {"move": [0.0, 0.0], "jump": False, "actions": []}
         self.last_fire: dict | None = None  # for drawing the aim line
         self._corners = None
         self.bounds = (-1.0, -1.0, level.width + 1.0, level.height + 1.0)
@@ -116,6 +120,8 @@ class World:
         """Validate and apply parameter changes, all or nothing (ParamError on reject)."""
         merged = validate_updates(self._params, updates)
         changed = [k for k in updates if merged[k] != self._params[k]]
+        if changed:
+            self._actions.append(["set", {k: merged[k] for k in changed}])
         self._params = merged
         self.space.gravity = (0.0, -merged["gravity"])
         self.avatar.mass = merged["avatar.mass"]
@@ -126,6 +132,23 @@ class World:
         return changed
 
     # --- input --------------------------------------------------------------------
+    def apply_commands(self, commands: Mapping[str, Any]) -> None:
+        """Replay one step's ``last_commands`` (as recorded) before calling step()."""
+        for action in commands.get("actions", []):
+            kind = action[0]
+            if kind == "set":
+                self.set_params(action[1])
+            elif kind == "fire":
+                self.set_input(*action[1], commands["jump"])
+                self.fire()
+            elif kind == "attach":
+                self.attach(action[1])
+            elif kind == "release":
+                self.release()
+            elif kind == "reset":
+                self.reset()
+        self.set_input(*commands["move"], commands["jump"])
+
     def set_input(self, move_x: float = 0.0, move_y: float = 0.0, jump: bool = False) -> str | None:
         """Set the held input. Returns None, or why the input was ignored (it then changes nothing)."""
         try:
@@ -156,6 +179,7 @@ class World:
     # --- rope commands --------------------------------------------------------------
     def fire(self) -> FireResult:
         """Fire a rope along aim(); replaces an existing rope when it attaches."""
+        self._actions.append(["fire", list(self._move)])  # the aim depends on the move held now
         d = self.aim()
         p = self.avatar.body.position
         start = (p.x, p.y)
@@ -175,13 +199,14 @@ class World:
         point = (hit.point.x, hit.point.y)
         self.last_fire["hit"] = point
         if self.rope is not None:
-            self.release(reason="replaced")
+            self._remove_rope("replaced")
         self._attach(Anchor.at(hit.shape.body, point), dist)
         return FireResult(True, "", d, point, dist)
 
     def attach(self, anchor_point) -> FireResult:
         """Create a rope from the avatar to a point on a solid surface (scenario ``rope_at_start``)."""
         ax, ay = map(float, anchor_point)
+        self._actions.append(["attach", [ax, ay]])
         q = self.space.point_query_nearest((ax, ay), ATTACH_TOLERANCE, pymunk.ShapeFilter(mask=SOLID_MASK))
         p = self.avatar.body.position
         d = (ax - p.x, ay - p.y)
@@ -191,7 +216,7 @@ class World:
         if dist < 1e-3:
             return self._reject(d, "anchor coincides with the avatar")
         if self.rope is not None:
-            self.release(reason="replaced")
+            self._remove_rope("replaced")
         self._attach(Anchor.at(q.shape.body, (ax, ay)), dist)
         return FireResult(True, "", (d[0] / dist, d[1] / dist), (ax, ay), dist)
 
@@ -210,8 +235,12 @@ class World:
         a = anchor.world()
         self._emit("rope_attached", type=kind, anchor=[float(a[0]), float(a[1])], length=float(length))
 
-    def release(self, reason: str = "released") -> bool:
-        """Remove the rope; the avatar keeps its momentum. False when there was none."""
+    def release(self) -> bool:
+        """Let go of the rope; the avatar keeps its momentum. False when there was none."""
+        self._actions.append(["release"])
+        return self._remove_rope("released")
+
+    def _remove_rope(self, reason: str) -> bool:
         if self.rope is None:
             return False
         self.rope.remove()
@@ -222,8 +251,12 @@ class World:
 
     def reset(self) -> None:
         """Respawn the avatar at the spawn point and remove the rope."""
+        self._actions.append(["reset"])
+        self._respawn()
+
+    def _respawn(self) -> None:
         if self.rope is not None:
-            self.release(reason="reset")
+            self._remove_rope("reset")
         self.avatar.remove()
         self.avatar = Avatar(self.space, self.spawn, self._params["avatar.size"], self._params["avatar.mass"])
         self._move, self._jump = (0.0, 0.0), False
@@ -245,6 +278,8 @@ class World:
         n = p["physics.substeps"]
         h = dt / n
         rope = self.rope
+        self.last_commands = {"move": list(self._move), "jump": self._jump, "actions": self._actions}
+        self._actions = []
         # 1. commands
         if self._jump:
             self.avatar.jump(p)
@@ -273,12 +308,12 @@ class World:
         limit = self._params["rope.break_tension"]
         if limit > 0.0 and rope.tension > limit:
             tension = rope.tension
-            self.release(reason="snapped")
+            self._remove_rope("snapped")
             self._emit("rope_snapped", tension=float(tension), break_tension=float(limit))
             return
         reason = rope.fault()
         if reason is not None:
-            self.release(reason="fault")
+            self._remove_rope("fault")
             self._emit("rope_fault", reason=reason)
 
     def _check_avatar(self) -> None:
@@ -287,7 +322,7 @@ class World:
         bad = not all(map(math.isfinite, (p.x, p.y, v.x, v.y)))
         if bad or not (x0 <= p.x <= x1 and y0 <= p.y <= y1):
             self._emit("avatar_fault", reason="non-finite avatar state" if bad else "avatar left the level")
-            self.reset()
+            self._respawn()
 
     # --- state ------------------------------------------------------------------------
     def _emit(self, kind: str, **data) -> None:
