@@ -28,6 +28,7 @@ from .ropes import ROPE_TYPES
 from .ropes.base import CAT_LEVEL, SOLID_MASK, Anchor, RopeContext
 
 INPUT_LIMIT = 1e3  # |input| above this is garbage, not a stronger press
+REEL_RAMP = 0.2  # s for the winch to reach full reel speed, or to stop: no jolt on an elastic rope
 ATTACH_TOLERANCE = 0.05  # m: how far from a solid surface rope_at_start may put an anchor
 
 
@@ -73,6 +74,7 @@ class World:
         self.steps = 0
         self._move = (0.0, 0.0)
         self._jump = False
+        self._reel_rate = 0.0  # m/s, the winch's current speed (+ pays out)
         self._events: list[dict] = []
         # Commands since the last step, and those the last step ran with: what a recording
         # needs to re-simulate a session exactly (see replay).
@@ -283,9 +285,8 @@ class World:
         # 1. commands
         if self._jump:
             self.avatar.jump(p)
-        if rope is not None and self._move[1] != 0.0:
-            target = rope.rest_length + self._move[1] * p["rope.reel_speed"] * dt
-            rope.set_rest_length(min(max(target, p["rope.min_length"]), p["rope.max_length"]))
+        if rope is not None:
+            self._reel(rope, dt)
         # 2. substeps
         on_rope = rope is not None
         for _ in range(n):
@@ -303,6 +304,37 @@ class World:
             rope.post_frame(dt)
             self._check_rope(rope)
         self._check_avatar()
+
+    def _reel(self, rope, dt: float) -> None:
+        """Up pays out, down reels in, within [min, max]. The winch ramps its speed up and down
+        within REEL_RAMP and slows before a limit, so an elastic rope is not jerked."""
+        p = self._params
+        speed = p["rope.reel_speed"]
+        lo, hi = p["rope.min_length"], p["rope.max_length"]
+        rest = rope.rest_length
+        if speed <= 0.0 or (self._move[1] == 0.0 and self._reel_rate == 0.0):
+            self._reel_rate = 0.0
+            return
+        accel = speed / REEL_RAMP
+        target = self._move[1] * speed
+        outwards = target > 0 or (target == 0 and self._reel_rate > 0)
+        room = max(hi - rest if outwards else rest - lo, 0.0)
+        cap = math.sqrt(2.0 * accel * room)  # the speed from which the winch can still stop in time
+        target = max(-cap, min(cap, target))
+        step = accel * dt
+        rate = self._reel_rate + max(-step, min(step, target - self._reel_rate))
+        self._reel_rate = rate = rate if abs(rate) > 1e-9 else 0.0
+        # Clamp only in the direction of travel: a rope already outside the limits (they were
+        # changed, or a scenario attached it so) is not snapped to them.
+        new = rest + rate * dt
+        if rate < 0:
+            new = max(new, min(lo, rest))
+        elif rate > 0:
+            new = min(new, max(hi, rest))
+        if new in (lo, hi):
+            self._reel_rate = 0.0
+        if new != rest:
+            rope.set_rest_length(new)
 
     def _check_rope(self, rope) -> None:
         limit = self._params["rope.break_tension"]

@@ -1,0 +1,86 @@
+"""Reference scenes, defined once and shared by the tests and the benchmarks.
+
+Each builds a World in a plain walled box (no obstacles near the rope unless
+the scene is about obstacles) so that what is measured is the rope model.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from .core.level import Level
+from .core.world import World
+
+BOX_W, BOX_H, TILE = 40.0, 30.0, 0.5
+ANCHOR = (20.0, 25.0)  # underside of the ceiling slab in open_box()
+
+
+def open_box(extra_solid: list[tuple[int, int]] | None = None) -> Level:
+    """A 40 m x 30 m walled box with a ceiling slab whose underside is at y = 25 m.
+
+    ``extra_solid`` adds solid tiles given as (col, row), rows counted from the bottom.
+    """
+    cols, rows = int(BOX_W / TILE), int(BOX_H / TILE)
+    solid = np.zeros((rows, cols), dtype=bool)
+    solid[0, :] = True
+    solid[:, 0] = True
+    solid[:, -1] = True
+    solid[-1, :] = True
+    slab_row = int(ANCHOR[1] / TILE)  # the slab's bottom row: its underside is y = 25
+    solid[slab_row:slab_row + 2, 10:cols - 10] = True
+    for c, r in extra_solid or []:
+        solid[r, c] = True
+    return Level.from_grid(solid, TILE, spawn=(BOX_W / 2, TILE + 0.5))
+
+
+def pendulum(kind: str, length: float = 6.0, angle_deg: float = 60.0,
+             params: Mapping[str, Any] | None = None, level: Level | None = None,
+             anchor: tuple[float, float] = ANCHOR) -> World:
+    """The avatar released from rest on a taut rope at ``angle_deg`` from the vertical."""
+    th = math.radians(angle_deg)
+    start = (anchor[0] + length * math.sin(th), anchor[1] - length * math.cos(th))
+    world = World(level or open_box(), {"rope.type": kind, **(params or {})}, start)
+    res = world.attach(anchor)
+    if not res.ok:
+        raise RuntimeError(f"pendulum scene: {res.reason}")
+    world.pop_events()
+    return world
+
+
+def hanging(kind: str, length: float = 6.0, params: Mapping[str, Any] | None = None) -> World:
+    """The avatar hanging at rest straight below the anchor on a rope of rest length ``length``."""
+    return pendulum(kind, length, 0.0, params)
+
+
+def exact_period(length: float, gravity: float, angle_deg: float) -> float:
+    """Large-amplitude pendulum period T = 4·sqrt(L/g)·K(sin(θ0/2)) (point mass, massless rod)."""
+    from scipy.special import ellipk
+
+    k = math.sin(math.radians(angle_deg) / 2)
+    return 4.0 * math.sqrt(length / gravity) * float(ellipk(k * k))
+
+
+def measured_period(xs: np.ndarray, dt: float) -> float:
+    """Mean period from the downward zero crossings of x(t) (linear interpolation)."""
+    s = np.sign(xs)
+    idx = np.where((s[:-1] > 0) & (s[1:] <= 0))[0]
+    tc = (idx + xs[idx] / (xs[idx] - xs[idx + 1])) * dt
+    return float(np.mean(np.diff(tc))) if len(tc) > 1 else float("nan")
+
+
+def hooke_stretch(length: float, avatar_mass: float, rope_mass: float, stiffness: float,
+                  gravity: float, segments: int) -> float:
+    """Static stretch of a hanging chain: segment j carries the avatar plus the points below it.
+
+    The rope's mass is lumped in ``segments - 1`` interior points of rope_mass/segments each
+    (the anchor end's share rests on the anchor). Each segment of rest l = length/segments
+    stretches by T_j·l/EA.
+    """
+    m = rope_mass / segments
+    l = length / segments
+    # segment j (0 = at the anchor) carries the avatar and the interior points j+1 .. segments-1
+    below = np.arange(segments - 1, -1, -1)  # points below segment j
+    tension = gravity * (avatar_mass + m * below)
+    return float(np.sum(tension * l / stiffness))
