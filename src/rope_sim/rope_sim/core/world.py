@@ -26,6 +26,7 @@ from .level import Level
 from .params import core_defaults, validate_updates
 from .ropes import ROPE_TYPES
 from .ropes.base import CAT_LEVEL, SOLID_MASK, Anchor, RopeContext
+from .ropes.contact import BlockSet
 
 INPUT_LIMIT = 1e3  # |input| above this is garbage, not a stronger press
 REEL_RAMP = 0.2  # s for the winch to reach full reel speed, or to stop: no jolt on an elastic rope
@@ -67,6 +68,7 @@ class World:
         self.space.iterations = 10
         self.space.gravity = (0.0, -self._params["gravity"])
         self._add_level_shapes()
+        self.block_set = BlockSet(self.level.blocks)
         self.spawn = tuple(map(float, avatar_start)) if avatar_start is not None else tuple(level.spawn)
         self.avatar = Avatar(self.space, self.spawn, self._params["avatar.size"], self._params["avatar.mass"])
         self.rope = None
@@ -229,7 +231,7 @@ class World:
     def _attach(self, anchor: Anchor, length: float) -> None:
         kind = self._params["rope.type"]
         ctx = RopeContext(space=self.space, avatar=self.avatar.body, params=lambda: self._params,
-                          corners=self.corners if kind == "straight" else None,
+                          corners=self.corners if kind == "straight" else None, blocks=self.block_set,
                           emit=self._emit, bounds=self.bounds)
         self.avatar.body.activate()
         self.rope = ROPE_TYPES[kind](ctx, anchor, length, self._params)

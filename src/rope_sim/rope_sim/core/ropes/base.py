@@ -60,6 +60,7 @@ class RopeContext:
     avatar: pymunk.Body
     params: Callable[[], Mapping[str, Any]]  # the current parameter values
     corners: Any = None  # CornerIndex of the level (straight rope), see corners.py
+    blocks: Any = None  # contact.BlockSet of the level's static blocks
     emit: Callable[..., None] = lambda kind, **data: None  # world event sink
     bounds: tuple[float, float, float, float] = (-1e9, -1e9, 1e9, 1e9)  # x0, y0, x1, y1
     extra: dict = field(default_factory=dict)

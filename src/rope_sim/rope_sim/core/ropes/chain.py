@@ -25,6 +25,7 @@ from .base import ROPE_FILTER, Anchor, Rope, RopeContext
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 _FIELDS_ID = pb.BodyFields.BODY_ID | _FIELDS
 TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
+CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 
 
 class BodyMirror:
@@ -127,6 +128,9 @@ class ChainRope(Rope):
         self.mirror.choose(self.bodies + [self.ctx.avatar])
         self._w = np.concatenate(([0.0], np.full(len(self.bodies), 1.0 / self.node_mass),
                                   [1.0 / self.ctx.avatar.mass]))
+        # the anchor is on a block and the avatar's box has its own contacts: push out the points only
+        self._movable = np.ones(len(self._w), dtype=bool)
+        self._movable[0] = self._movable[-1] = False
 
     # --- state exchange -----------------------------------------------------------
     def _gather(self) -> tuple[np.ndarray, np.ndarray]:
@@ -171,14 +175,31 @@ class ChainRope(Rope):
             alpha_t = np.zeros_like(self.rest)
         lam = np.zeros_like(self.rest)
         iterations = int(self.ctx.params()["physics.iterations"])
-        xn, _, self.passes = chain_solver.project(x, w, self.rest, alpha_t, lam, iterations,
-                                                  TOLERANCE * self.spacing)
+        tol = TOLERANCE * self.spacing
+        blocks = self.ctx.blocks
+        xn = x
+        for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
+            xn, _, self.passes = chain_solver.project(xn, w, self.rest, alpha_t, lam, iterations, tol)
+            if blocks is None:
+                break
+            xn, touched = blocks.push_out(xn, self.radius, self._movable)
+            if not touched:
+                break
         v = v + (xn - x) / h
         if self.compliant and self._damping > 0.0:
-            v = chain_solver.damp(v, xn, w, h * self._damping / self.rest)
+            # pymunk moves positions before it adds gravity to the velocities, so this step's
+            # g·h is not yet a stretch rate: damp without it, or damping would eat gravity.
+            g = self._pending_gravity(h)
+            v = chain_solver.damp(v - g, xn, w, h * self._damping / self.rest) + g
         self._scatter(xn, v)
         self.tension = float(lam[-1] / (h * h))
         self.anchor_tension = float(lam[0] / (h * h))
+
+    def _pending_gravity(self, h: float) -> np.ndarray:
+        gx, gy = self.ctx.space.gravity
+        g = np.full(len(self._w), complex(gx, gy) * h)
+        g[self._w == 0.0] = 0.0
+        return g
 
     # --- control --------------------------------------------------------------------
     @property

@@ -1,0 +1,55 @@
+"""Keeping rope points out of the level's blocks, vectorised over points and blocks.
+
+pymunk resolves the rope points' contacts, but only at velocity level and one
+substep late; the exact length projection that follows would then pull a
+chain straight through a block it drapes over (the heavy avatar wins). So the
+chain alternates its length projection with this position push-out, the
+push-out last: points end outside every block (up to their radius), and the
+chain conforms to the block over a few substeps.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class BlockSet:
+    """Axis-aligned static rectangles as arrays (x0, y0, x1, y1)."""
+
+    def __init__(self, blocks):
+        arr = np.array([(b.x0, b.y0, b.x1, b.y1) for b in blocks], dtype=float).reshape(-1, 4)
+        self.x0, self.y0, self.x1, self.y1 = arr.T.copy()
+
+    def near(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray:
+        """Indices of the blocks overlapping a box (the rope's bounds)."""
+        return np.flatnonzero((self.x0 < hi_x) & (self.x1 > lo_x) & (self.y0 < hi_y) & (self.y1 > lo_y))
+
+    def push_out(self, z: np.ndarray, radius: float, movable: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Move every movable point (complex z) out of every block, by the shortest way.
+
+        Returns (z, whether any point moved).
+        """
+        lo = z.real.min() - radius, z.imag.min() - radius
+        hi = z.real.max() + radius, z.imag.max() + radius
+        idx = self.near(lo[0], lo[1], hi[0], hi[1])
+        if idx.size == 0:
+            return z, False
+        x = z.real[:, None]
+        y = z.imag[:, None]
+        x0, y0 = self.x0[idx] - radius, self.y0[idx] - radius
+        x1, y1 = self.x1[idx] + radius, self.y1[idx] + radius
+        inside = (x > x0) & (x < x1) & (y > y0) & (y < y1) & movable[:, None]
+        if not inside.any():
+            return z, False
+        # Penetration depth towards each of the four faces; leave by the smallest.
+        depths = np.stack([x - x0, x1 - x, y - y0, y1 - y])  # (4, points, blocks)
+        depths = np.where(inside[None], depths, np.inf)
+        face = np.argmin(depths, axis=0)
+        d = np.min(depths, axis=0)
+        d = np.where(inside, d, 0.0)
+        dx = np.where(face == 0, -d, 0.0) + np.where(face == 1, d, 0.0)
+        dy = np.where(face == 2, -d, 0.0) + np.where(face == 3, d, 0.0)
+        # A point inside two (radius-expanded) blocks takes the larger push on each axis.
+        rows = np.arange(len(z))
+        mx = dx[rows, np.argmax(np.abs(dx), axis=1)]
+        my = dy[rows, np.argmax(np.abs(dy), axis=1)]
+        return z + (mx + 1j * my), True

@@ -1,0 +1,151 @@
+"""Accuracy and stability goals of the chain ropes at 60 Hz with the default parameters.
+
+Scene (issue 3): avatar 5 kg, rope 0.05 kg (100:1), rope 6 m, released from rest at 60° from
+the vertical. References are analytic (elliptic-integral period, Hooke's law), not the code.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rope_sim import scenes
+from rope_sim.core.params import SPECS
+
+G = 9.81
+
+
+def swing(kind, seconds=10.0, params=None):
+    world = scenes.pendulum(kind, params=params)
+    xs, stretch = [], []
+    for _ in range(int(seconds * world.params["physics.rate"])):
+        world.step()
+        xs.append(world.avatar.body.position.x - scenes.ANCHOR[0])
+        stretch.append(world.rope.length / world.rope.rest_length - 1.0)
+    return world, np.array(xs), np.array(stretch)
+
+
+def test_defaults_are_the_issue_scene():
+    assert SPECS["physics.rate"].default == 60
+    assert SPECS["avatar.mass"].default == 5.0
+    assert SPECS["rope.mass"].default == 0.05
+
+
+def test_rigid_rope_pendulum_stretch_and_period():
+    world, xs, stretch = swing("rigid")
+    assert world.rope is not None and not world.pop_events()  # no fault, no release
+    assert stretch.max() <= 0.005
+    period = scenes.measured_period(xs, world.dt)
+    exact = scenes.exact_period(6.0, G, 60.0)
+    assert abs(period / exact - 1.0) <= 0.01
+    # still swinging (not damped out): the last swing reaches most of the release amplitude
+    assert np.abs(xs[-90:]).max() > 0.8 * 6.0 * math.sin(math.radians(60))
+
+
+@pytest.mark.parametrize("stiffness", [SPECS["rope.stiffness"].min, 2.0e3, SPECS["rope.stiffness"].default,
+                                       1.0e6, SPECS["rope.stiffness"].max])
+def test_spring_rope_static_stretch_follows_hooke(stiffness):
+    critical = 2.0 * math.sqrt(stiffness * 6.0 * 5.0)  # of the avatar bouncing on the rope
+    world = scenes.hanging("spring", params={"rope.stiffness": stiffness, "rope.damping": critical})
+    world.step(600)  # settle
+    stretch = []
+    for _ in range(120):
+        world.step()
+        stretch.append(world.rope.length - world.rope.rest_length)
+    segments = world.rope.constraint_count
+    expected = scenes.hooke_stretch(6.0, 5.0, 0.05, stiffness, G, segments)
+    assert np.mean(stretch) == pytest.approx(expected, rel=0.02)
+    assert world.rope.tension == pytest.approx(5.0 * G, rel=0.02)
+
+
+def test_live_stiffness_change_applies_to_the_current_rope():
+    world = scenes.hanging("spring", params={"rope.stiffness": 2000.0, "rope.damping": 400.0})
+    world.step(400)
+    soft = world.rope.length - world.rope.rest_length
+    world.set_params({"rope.stiffness": 8000.0})
+    world.step(400)
+    stiff = world.rope.length - world.rope.rest_length
+    assert stiff == pytest.approx(soft / 4.0, rel=0.03)
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+@pytest.mark.parametrize("avatar_mass", [0.05, 5.0, 50.0])  # mass ratios 1, 100 and 1000
+def test_no_blow_up_at_the_top_of_the_stiffness_range(kind, avatar_mass):
+    # mass ratios 1:1, 100:1 and 1000:1; the stiffest spring the table allows
+    world, xs, stretch = swing(kind, seconds=5.0, params={"rope.stiffness": SPECS["rope.stiffness"].max,
+                                                          "avatar.mass": avatar_mass})
+    assert world.rope is not None, world.pop_events()
+    assert np.all(np.isfinite(world.rope.points()))
+    assert stretch.max() < 0.01
+    assert world.energy() < 1.01 * (avatar_mass * G * (25.0 - 3.0) + 0.05 * G * 25.0) + 1.0
+
+
+def test_explicit_reference_method_is_the_naive_one():
+    """The prototype's explicit springs: fine when soft, exploding when stiff. The world notices
+    the blow-up, removes the rope with a fault event and keeps the avatar finite."""
+    soft, xs, _ = swing("spring", seconds=3.0, params={"rope.spring_method": "explicit", "rope.stiffness": 200.0,
+                                                      "rope.damping": 0.2, "rope.segment_length": 1.0})
+    assert soft.rope is not None
+    stiff = scenes.pendulum("spring", params={"rope.spring_method": "explicit", "rope.stiffness": 1.0e6,
+                                              "rope.damping": 0.0})
+    stiff.step(300)
+    kinds = [e["kind"] for e in stiff.pop_events()]
+    assert "rope_fault" in kinds
+    assert stiff.rope is None
+    p = stiff.avatar.body.position
+    assert math.isfinite(p.x) and math.isfinite(p.y)
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+def test_rope_collides_with_blocks_and_never_enters_one(kind):
+    # a peg right under the rope's swing path: the rope drapes over it
+    peg = [(c, r) for c in range(42, 44) for r in range(40, 42)]  # x 21..22, y 20..21
+    level = scenes.open_box(extra_solid=peg)
+    world = scenes.pendulum(kind, length=6.0, angle_deg=80.0, level=level)
+    blocks = [b for b in level.blocks if b.x0 >= 20.9 and b.x1 <= 22.1]
+    assert blocks
+    radius = world.rope.radius
+    worst = 0.0
+    for _ in range(240):
+        world.step()
+        pts = world.rope.points()[1:-1]
+        for b in blocks:
+            inside = (pts[:, 0] > b.x0) & (pts[:, 0] < b.x1) & (pts[:, 1] > b.y0) & (pts[:, 1] < b.y1)
+            if inside.any():
+                depth = np.minimum.reduce([pts[:, 0] - b.x0, b.x1 - pts[:, 0], pts[:, 1] - b.y0,
+                                           b.y1 - pts[:, 1]])[inside]
+                worst = max(worst, float(depth.max()))
+    # centres may not go deeper than the contact slop; the shapes' surfaces stay outside
+    assert worst < 0.01 + 1e-9, f"a rope point went {worst:.3f} m into a block"
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+def test_reeling_adds_and_removes_points_at_the_avatar_end(kind):
+    world = scenes.hanging(kind, length=4.0, params={"rope.reel_speed": 3.0})
+    n0 = world.rope.body_count
+    anchor_side = world.rope.points()[1].copy()
+    world.set_input(0, 1)
+    world.step(90)
+    assert world.rope.body_count > n0
+    assert np.allclose(world.rope.points()[1], anchor_side, atol=0.02)  # the anchor end did not move
+    world.set_input(0, -1)
+    world.step(240)
+    assert world.rope.rest_length == pytest.approx(world.params["rope.min_length"])
+    assert world.rope.body_count < n0
+    seg = np.diff(world.rope.points(), axis=0)
+    assert np.all(np.hypot(seg[:, 0], seg[:, 1]) < 1.6 * world.rope.spacing)
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid", "straight"])
+def test_release_and_refire_leave_nothing_behind(kind):
+    world = scenes.hanging(kind)
+    world.release()
+    baseline = world.counts()
+    for _ in range(5):
+        assert world.attach(scenes.ANCHOR).ok
+        world.set_input(0, 1)
+        world.step(30)
+        world.release()
+        world.set_input(0, 0)
+        assert world.counts() == baseline
