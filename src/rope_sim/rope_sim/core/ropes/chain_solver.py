@@ -28,7 +28,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-_dptsv = lapack.dptsv
+_dptsv_lapack = lapack.dptsv
+
+
+def _dptsv(d: np.ndarray, e: np.ndarray, b: np.ndarray):
+    """LAPACK's SPD tridiagonal solve; one segment (which LAPACK's wrapper refuses) in closed form."""
+    if d.shape[0] == 1:
+        return d, e, b / d, 0
+    return _dptsv_lapack(d, e, b)
 
 
 def project(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,

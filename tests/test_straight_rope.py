@@ -1,0 +1,321 @@
+"""The straight (wrapping) rope and the corner index.
+
+Scene: a 20 x 15 m room (0.5 m tiles) with a ceiling to anchor on at y = 14.5 and one isolated
+0.5 m peg [11.5, 12] x [11.5, 12], below and to the right of the anchor (10, 14.5). A 6 m rope,
+5 kg avatar, 60 Hz, EA = 1e8 N (the inextensible setting).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rope_sim.core.corners import CornerIndex
+from rope_sim.core.level import Level
+from rope_sim.core.world import World, WorldOptions
+
+TS = 0.5
+ANCHOR = (10.0, 14.5)
+L = 6.0
+PEG = (11.5, 11.5, 12.0, 12.0)
+PEG_CORNER = (11.5, 11.5)  # the bottom-left corner: the first one a swing to the right meets
+BASE = {"physics.rate": 60, "avatar.mass": 5.0, "rope.type": "straight", "rope.stiffness": 1e8,
+        "rope.max_length": 12.0}
+
+
+def make_grid(far_pegs: bool = False) -> np.ndarray:
+    g = np.zeros((30, 40), dtype=bool)
+    g[-1, :] = True  # ceiling, y 14.5 .. 15
+    g[23, 23] = True  # the peg
+    if far_pegs:  # a field of pegs the rope never comes near (x >= 16.5, y <= 6)
+        for r in range(1, 12, 2):
+            for c in range(33, 40, 2):
+                g[r, c] = True
+    return g
+
+
+def release_world(angle_deg: float = 50.0, params=None, far_pegs=False, options=None) -> World:
+    a = math.radians(angle_deg)
+    spawn = (ANCHOR[0] - L * math.sin(a), ANCHOR[1] - L * math.cos(a))
+    level = Level.from_grid(make_grid(far_pegs), TS, spawn)
+    world = World(level, {**BASE, **(params or {})}, options=options)
+    res = world.attach(ANCHOR)
+    assert res.ok, res.reason
+    return world
+
+
+# --- an independent segment-vs-rectangle test (Liang-Barsky clipping) ------------------------
+def segment_enters_box(p, q, box, tol=1e-6) -> bool:
+    """True when the segment p-q passes through the open box shrunk by tol."""
+    x0, y0, x1, y1 = box[0] + tol, box[1] + tol, box[2] - tol, box[3] - tol
+    t0, t1 = 0.0, 1.0
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    for den, num in ((-dx, p[0] - x0), (dx, x1 - p[0]), (-dy, p[1] - y0), (dy, y1 - p[1])):
+        if den == 0.0:
+            if num < 0.0:
+                return False
+            continue
+        t = num / den
+        if den < 0.0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+        if t0 > t1:
+            return False
+    return t0 < t1
+
+
+def test_segment_checker_itself():
+    box = (0.0, 0.0, 1.0, 1.0)
+    assert segment_enters_box((-1, 0.5), (2, 0.5), box)
+    assert segment_enters_box((0.5, 0.5), (0.6, 0.6), box)
+    assert not segment_enters_box((-1, 0.0), (2, 0.0), box)  # along a face
+    assert not segment_enters_box((-1, 1.0), (1.0, 3.0), box)  # through a corner only
+    assert not segment_enters_box((-1, -1), (-0.5, 2), box)
+    assert segment_enters_box((-0.5, 0.6), (0.6, -0.5), box)  # cuts the corner
+
+
+def clear_of_blocks(points, blocks) -> list:
+    bad = []
+    for i in range(len(points) - 1):
+        for b in blocks:
+            if segment_enters_box(points[i], points[i + 1], (b.x0, b.y0, b.x1, b.y1)):
+                bad.append((i, b))
+    return bad
+
+
+def run(world, frames, until=None):
+    """Step, collecting wrap events, the worst length error and any segment inside a block."""
+    events, worst, crossings = [], 0.0, []
+    rest0 = world.rope.rest_length
+    for f in range(frames):
+        world.step()
+        events += [e for e in world.pop_events() if e["kind"] in ("wrap", "unwrap")]
+        r = world.rope
+        worst = max(worst, abs(r.length - rest0) / rest0)
+        crossings += clear_of_blocks(r.points(), world.level.blocks)
+        if until is not None and until(world, events):
+            break
+    return events, worst, crossings
+
+
+def back_on_the_left(world, events):
+    """The avatar has swung round the peg, back, and reached its left turning point."""
+    v = world.avatar.body.velocity
+    return any(e["kind"] == "unwrap" for e in events) and world.avatar.body.position.x < ANCHOR[0] and v.x > 0
+
+
+# --- the pendulum round the peg ----------------------------------------------------------------
+def test_swing_round_peg_and_back_wraps_once_unwraps_once():
+    world = release_world(50.0)
+    events, worst, crossings = run(world, 600, until=back_on_the_left)
+    assert back_on_the_left(world, events), "the swing did not come back"
+    kinds = [e["kind"] for e in events]
+    assert kinds == ["wrap", "unwrap"], kinds
+    # The pivot sits just outside the peg's bottom-left corner, off the solid.
+    for e in events:
+        px, py = e["point"]
+        assert math.hypot(px - PEG_CORNER[0], py - PEG_CORNER[1]) < 2e-3
+        assert px < PEG_CORNER[0] and py < PEG_CORNER[1]
+    assert worst < 0.005, f"length error {worst:.2%}"
+    assert not crossings, crossings[:3]
+    assert world.rope.pivots == []
+
+
+def test_wrap_changes_the_swing_radius():
+    """After the wrap the avatar swings on the shorter radius round the pivot."""
+    world = release_world(50.0)
+    run(world, 600, until=lambda w, ev: len(ev) >= 1)
+    for _ in range(20):
+        world.step()
+    r = world.rope
+    assert len(r.pivots) == 1
+    pivot = r.pivots[0].anchor.world()
+    a = np.array(world.avatar.body.position)
+    fixed = math.hypot(*(pivot - np.array(ANCHOR)))
+    assert abs(np.hypot(*(a - pivot)) - (L - fixed)) < 0.01 * L
+    assert abs(r.last_rest - (L - fixed)) < 1e-9
+    assert r.points().shape == (3, 2)
+
+
+@pytest.mark.parametrize("substeps", [4, 1])
+def test_fast_swing_does_not_miss_corners(substeps):
+    # Hanging straight down, kicked to 30 m/s: the rope winds round the peg several times.
+    world = release_world(0.0, {"physics.substeps": substeps})
+    world.avatar.body.velocity = (30.0, 0.0)
+    events, worst, crossings = run(world, 40)
+    wraps = [e for e in events if e["kind"] == "wrap"]
+    assert wraps, "no wrap at 30 m/s"
+    first = wraps[0]["point"]
+    assert math.hypot(first[0] - PEG_CORNER[0], first[1] - PEG_CORNER[1]) < 2e-3
+    assert len(wraps) >= 3  # wound past at least three of the peg's corners
+    assert not crossings, crossings[:3]
+    assert worst < 0.005, f"length error {worst:.2%}"
+
+
+def test_reel_in_and_out_keeps_the_pivots():
+    speed = 2.0
+    world = release_world(50.0, {"rope.reel_speed": speed})
+    run(world, 600, until=lambda w, ev: len(ev) >= 1)
+    r = world.rope
+    pivots = [p.anchor.world().tolist() for p in r.pivots]
+    assert len(pivots) == 1
+    fixed = r.rest_length - r.last_rest
+    rest0 = r.rest_length
+    world.set_input(0.0, -1.0)  # down: shorten (the world's winch ramps up to the reel speed)
+    events, worst, crossings = run(world, 20)
+    shortened = rest0 - r.rest_length
+    assert 0.5 * speed * 20 * world.dt < shortened <= speed * 20 * world.dt + 1e-9
+    assert [p.anchor.world().tolist() for p in r.pivots] == pivots and not events
+    assert r.rest_length - r.last_rest == pytest.approx(fixed, abs=1e-9)  # only the last segment changed
+    assert abs(r.length - r.rest_length) < 0.005 * rest0  # taut: it follows the winch
+    assert not crossings
+    rest1 = r.rest_length
+    world.set_input(0.0, 1.0)  # up: lengthen
+    events, worst, crossings = run(world, 40)
+    assert r.rest_length > rest1 + 0.5
+    assert [p.anchor.world().tolist() for p in r.pivots] == pivots and not events
+    assert r.rest_length - r.last_rest == pytest.approx(fixed, abs=1e-9)
+    assert r.length <= r.rest_length * 1.005
+    assert not crossings
+    world.set_input(0.0, 0.0)
+
+
+def test_reel_in_clamps_the_last_segment_at_a_centimetre():
+    world = release_world(50.0)
+    run(world, 600, until=lambda w, ev: len(ev) >= 1)
+    r = world.rope
+    r.set_rest_length(0.1)  # far shorter than the fixed part (3.35 m)
+    assert r.last_rest == pytest.approx(0.01)
+    assert r.rest_length == pytest.approx(math.hypot(*(r.pivots[0].anchor.world() - np.array(ANCHOR))) + 0.01)
+
+
+def test_release_leaves_the_space_as_it_was():
+    world = release_world(50.0)
+    base = world.baseline_counts
+    assert world.rope.body_count == 0 and world.rope.constraint_count == 1
+    run(world, 600, until=lambda w, ev: len(ev) >= 1)
+    assert world.counts() == base
+    assert world.release()
+    assert world.counts() == base
+    assert world.rope is None
+
+
+def test_stiffness_change_is_live():
+    """Static stretch of a hanging rope follows T·L/EA, before and after a live change."""
+    world = release_world(0.0, {"rope.stiffness": 2000.0, "rope.damping": 400.0})
+    m, g = 5.0, 9.81
+
+    def settled_stretch():
+        world.step(300)
+        r = world.rope
+        assert r.tension == pytest.approx(m * g, rel=0.01)
+        return r.length - r.rest_length, r.tension
+
+    s1, t1 = settled_stretch()
+    assert s1 == pytest.approx(t1 * L / 2000.0, rel=0.03)
+    world.set_params({"rope.stiffness": 8000.0})
+    s2, t2 = settled_stretch()
+    assert s2 == pytest.approx(t2 * L / 8000.0, rel=0.03)
+    assert s2 == pytest.approx(s1 / 4, rel=0.05)
+    e = world.rope.energy(g)
+    assert e == pytest.approx(0.5 * 8000.0 / L * s2 * s2, rel=0.01)
+
+
+def test_inextensible_setting_barely_stretches():
+    world = release_world(0.0)
+    world.step(120)
+    r = world.rope
+    assert abs(r.length - r.rest_length) < 1e-4  # T·L/EA = 49 N · 6 m / 1e8 N = 3 µm
+
+
+# --- the corner index ------------------------------------------------------------------------
+def test_corner_index_returns_exactly_the_corners_in_a_box():
+    rng = np.random.default_rng(7)
+    grid = rng.random((40, 60)) < 0.2
+    grid[0, 0] = False  # the spawn's tile
+    level = Level.from_grid(grid, 0.32, (0.16, 0.16))
+    corners = level.corners()
+    extra = rng.uniform(-3.0, 25.0, size=(200, 2))  # off-grid points too
+    pts = np.vstack([corners, extra])
+    index = CornerIndex(pts, level.tile_size)
+    boxes = []
+    for _ in range(300):
+        x = np.sort(rng.uniform(-4.0, 26.0, 2))
+        y = np.sort(rng.uniform(-4.0, 16.0, 2))
+        boxes.append((x[0], y[0], x[1], y[1]))
+    # Boxes whose edges lie exactly on corner coordinates (closed boundary counts).
+    for k in range(0, len(corners), 37):
+        cx, cy = corners[k]
+        boxes.append((cx, cy, cx + 0.64, cy + 0.64))
+        boxes.append((cx - 0.96, cy - 0.32, cx, cy))
+        boxes.append((cx, cy, cx, cy))
+    boxes.append((-100.0, -100.0, 100.0, 100.0))  # huge: the vectorised path
+    boxes.append((5.0, 5.0, 4.0, 6.0))  # inverted: empty
+    for x0, y0, x1, y1 in boxes:
+        got = np.sort(index.query(x0, y0, x1, y1))
+        want = np.flatnonzero((pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1))
+        assert np.array_equal(got, want), (x0, y0, x1, y1)
+    assert index.queries == len(boxes)
+    scan = CornerIndex(pts, level.tile_size, scan=True)
+    assert len(scan.query(0.0, 0.0, 0.1, 0.1)) == len(pts)
+
+
+def test_corner_index_empty_and_bad_cell():
+    index = CornerIndex(np.zeros((0, 2)), 0.5)
+    assert len(index.query(0, 0, 10, 10)) == 0
+    with pytest.raises(ValueError):
+        CornerIndex(np.zeros((3, 2)), 0.0)
+
+
+def _logged_candidates(world):
+    """Wrap the world's corner index so that every index handed out is recorded."""
+    index = world.corners
+    seen = []
+    inner = index.query
+
+    def query(x0, y0, x1, y1):
+        idx = inner(x0, y0, x1, y1)
+        seen.append(((x0, y0, x1, y1), np.array(idx)))
+        return idx
+
+    index.query = query
+    return index, seen
+
+
+def test_wrap_code_never_looks_at_far_corners():
+    world = release_world(50.0, far_pegs=True)
+    index, seen = _logged_candidates(world)
+    far = np.flatnonzero(index.points[:, 0] >= 16.5)
+    assert len(far) >= 80
+    events, _, crossings = run(world, 600, until=back_on_the_left)
+    assert [e["kind"] for e in events] == ["wrap", "unwrap"]
+    assert not crossings
+    assert seen, "the wrap code never queried the index"
+    handed = np.concatenate([idx for _, idx in seen])
+    assert not np.isin(far, handed).any()
+    # Every corner examined lies in the box of the swept triangle it was asked for.
+    for (x0, y0, x1, y1), idx in seen:
+        p = index.points[idx]
+        assert np.all((p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1))
+    assert len(handed) < 0.05 * len(seen) * len(index.points)
+
+
+def test_scan_mode_examines_everything_and_wraps_the_same():
+    world = release_world(50.0, far_pegs=True, options=WorldOptions(corner_query="scan"))
+    index, seen = _logged_candidates(world)
+    assert index.scan
+    events, _, crossings = run(world, 600, until=back_on_the_left)
+    assert [e["kind"] for e in events] == ["wrap", "unwrap"]
+    assert not crossings
+    handed = np.concatenate([idx for _, idx in seen])
+    far = np.flatnonzero(index.points[:, 0] >= 16.5)
+    assert np.isin(far, handed).all()  # the scan looks at the far corners: the check above can fail
+
+
+def test_initial_line_through_a_block_is_flagged():
+    # Released from the right past the peg's line: the straight start line cuts the peg.
+    world = release_world(-30.0)
+    assert world.rope.initial_blocked
+    assert not release_world(50.0).rope.initial_blocked
