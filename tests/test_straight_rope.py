@@ -314,8 +314,12 @@ def test_scan_mode_examines_everything_and_wraps_the_same():
     assert np.isin(far, handed).all()  # the scan looks at the far corners: the check above can fail
 
 
-def test_initial_line_through_a_block_is_flagged():
-    # Released from the right past the peg's line: the straight start line cuts the peg.
-    world = release_world(-30.0)
-    assert world.rope.initial_blocked
-    assert not release_world(50.0).rope.initial_blocked
+def test_initial_line_through_a_block_is_rejected():
+    # Released from the right past the peg's line: the straight start line would cut the peg.
+    a = math.radians(-30.0)
+    spawn = (ANCHOR[0] - L * math.sin(a), ANCHOR[1] - L * math.cos(a))
+    world = World(Level.from_grid(make_grid(False), TS, spawn), BASE)
+    res = world.attach(ANCHOR)
+    assert not res.ok and "passes through a block" in res.reason
+    assert world.rope is None
+    assert release_world(50.0).rope is not None

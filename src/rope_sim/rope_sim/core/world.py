@@ -219,6 +219,11 @@ class World:
             return self._reject(d, f"anchor ({ax}, {ay}) is not on a block's surface")
         if dist < 1e-3:
             return self._reject(d, "anchor coincides with the avatar")
+        # The rope starts straight: it must not start inside a block (fire() has this by construction).
+        short = ((ax - p.x) * (1 - 2 * ATTACH_TOLERANCE / dist) + p.x, (ay - p.y) * (1 - 2 * ATTACH_TOLERANCE / dist) + p.y)
+        if dist > 4 * ATTACH_TOLERANCE and self.space.segment_query_first(
+                (p.x, p.y), short, 0.0, pymunk.ShapeFilter(mask=SOLID_MASK)) is not None:
+            return self._reject(d, f"the straight line from the avatar to ({ax}, {ay}) passes through a block")
         if self.rope is not None:
             self._remove_rope("replaced")
         self._attach(Anchor.at(q.shape.body, (ax, ay)), dist)

@@ -93,7 +93,6 @@ class StraightRope(Rope):
         self.candidates = 0  # corners handed to the wrap test so far (from the index)
         self.sweeps = 0
         self.passes = 0
-        self.initial_blocked = self._line_blocked(anchor.world(), self._a0)
 
     # --- geometry -------------------------------------------------------------------
     def _fixed_points(self) -> list[np.ndarray]:
@@ -143,15 +142,6 @@ class StraightRope(Rope):
             return best
         n = math.hypot(*u) or 1.0
         return np.array((s * u[1], -s * u[0])) / n  # perpendicular, outer side
-
-    def _line_blocked(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether the segment a-b passes through a solid (a may lie on a surface)."""
-        d = b - a
-        n = math.hypot(*d)
-        if n < 1e-6:
-            return False
-        start = a + d * min(1e-4 / n, 0.5)
-        return self.ctx.space.segment_query_first(tuple(start), tuple(b), 0.0, _SOLID) is not None
 
     # --- wrapping -------------------------------------------------------------------
     def _first_corner(self, p: np.ndarray, a0: np.ndarray, a1: np.ndarray, exclude: int):
