@@ -84,3 +84,44 @@ def hooke_stretch(length: float, avatar_mass: float, rope_mass: float, stiffness
     below = np.arange(segments - 1, -1, -1)  # points below segment j
     tension = gravity * (avatar_mass + m * below)
     return float(np.sum(tension * l / stiffness))
+
+
+# --- scenes added for the benchmarks (bench/) ------------------------------------------------
+PEG_TILE = (43, 46)  # (col, row) in open_box(): the block [21.5, 22] x [23, 23.5]
+PEG_CORNER = (21.5, 23.0)  # its bottom-left corner, the one a swing to the right meets first
+
+
+def peg_pendulum(kind: str = "straight", length: float = 6.0, angle_deg: float = -50.0,
+                 params: Mapping[str, Any] | None = None, options=None) -> World:
+    """A pendulum released from the left whose rope catches on a peg right of and below the anchor.
+
+    The release height (y = 25 - 6·cos 50° = 21.14 m) is below the peg (y >= 23), so after the
+    rope wraps the peg's bottom-left corner the avatar swings on the short radius up to its
+    release height and back, unwraps, and swings to the release height on the left.
+    """
+    th = math.radians(angle_deg)
+    start = (ANCHOR[0] + length * math.sin(th), ANCHOR[1] - length * math.cos(th))
+    world = World(open_box([PEG_TILE]), {"rope.type": kind, **(params or {})}, start, options=options)
+    res = world.attach(ANCHOR)
+    if not res.ok:
+        raise RuntimeError(f"peg_pendulum scene: {res.reason}")
+    world.pop_events()
+    return world
+
+
+def pinned_chain(kind: str, end: tuple[float, float], length: float = 6.0,
+                 params: Mapping[str, Any] | None = None) -> World:
+    """A chain rope of rest length ``length`` between ANCHOR and a fixed point ``end``.
+
+    The avatar is the far end, made kinematic (infinite mass: the rope solver gives it weight 0)
+    and moved to ``end``. The rope is created hanging straight down (uniform segments) and its
+    interior points are left there: callers place them (e.g. on a reference shape).
+    """
+    import pymunk
+
+    world = pendulum(kind, length, 0.0, params)
+    body = world.avatar.body
+    body.body_type = pymunk.Body.KINEMATIC
+    body.position = tuple(map(float, end))
+    body.velocity = (0.0, 0.0)
+    return world

@@ -85,7 +85,8 @@ class Avatar:
             v = other.body.velocity_at_world_point(self.body.position) if other.body.body_type != pymunk.Body.STATIC \
                 else pymunk.Vec2d(0, 0)
             sv = getattr(other, "surface_velocity", pymunk.Vec2d(0, 0))
-            self._ground_velocity = np.array((v.x - sv.x, v.y - sv.y))
+            # pymunk carries what stands on a shape at +surface_velocity (a conveyor belt)
+            self._ground_velocity = np.array((v.x + sv.x, v.y + sv.y))
         else:
             self._ground_velocity = np.zeros(2)
 

@@ -212,7 +212,10 @@ def build_world(scn: Scenario) -> World:
         level = load_level(scn.level_path)
     except LevelError as e:
         raise ScenarioError(scn.path, "level", str(e)) from None
-    world = World(level, scn.params, scn.avatar_start)
+    try:
+        world = World(level, scn.params, scn.avatar_start)
+    except LevelError as e:  # level objects are checked when the world builds them
+        raise ScenarioError(scn.path, "level", str(e)) from None
     if scn.rope_anchor is not None:
         res = world.attach(scn.rope_anchor)
         if not res.ok:

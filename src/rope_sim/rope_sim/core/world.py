@@ -4,8 +4,12 @@
 in order (as Box2D's b2World_Step does):
 
 1. commands: jump and reel from the held input;
-2. substeps: avatar control -> rope forces -> ``space.step(h)`` -> rope projection;
+2. substeps: avatar control -> rope forces -> platform velocities -> ``space.step(h)`` -> rope
+   projection;
 3. bookkeeping: ground contacts, rope events, breaking, fault detection.
+
+Level objects (crates, platforms, conveyors, levers; see objects.py) are built from the level's
+object layer; a level without any builds nothing and costs nothing in the step.
 
 Everything a user can do goes through a method here (``set_input``, ``fire``,
 ``release``, ``set_params``, ``reset``), so the scenario runner, the ROS nodes
@@ -23,6 +27,7 @@ import pymunk
 
 from .avatar import Avatar
 from .level import Level
+from .objects import build_objects
 from .params import core_defaults, validate_updates
 from .ropes import ROPE_TYPES
 from .ropes.base import CAT_LEVEL, SOLID_MASK, Anchor, RopeContext
@@ -68,7 +73,9 @@ class World:
         self.space.iterations = 10
         self.space.gravity = (0.0, -self._params["gravity"])
         self._add_level_shapes()
-        self.block_set = BlockSet(self.level.blocks)
+        self.objects = build_objects(self.space, level)  # None when the level has no objects
+        statics = tuple(self.objects.static_blocks) if self.objects is not None else ()
+        self.block_set = BlockSet(self.level.blocks + statics)
         self.spawn = tuple(map(float, avatar_start)) if avatar_start is not None else tuple(level.spawn)
         self.avatar = Avatar(self.space, self.spawn, self._params["avatar.size"], self._params["avatar.mass"])
         self.rope = None
@@ -107,7 +114,10 @@ class World:
     def corners(self):
         if self._corners is None:
             from .corners import CornerIndex
-            self._corners = CornerIndex(self.level.corners(), self.level.tile_size,
+            pts = self.level.corners()
+            if self.objects is not None and self.objects.static_blocks:
+                pts = np.vstack((pts, self.objects.static_corners()))  # conveyors wrap like blocks
+            self._corners = CornerIndex(pts, self.level.tile_size,
                                         scan=self.options.corner_query == "scan")
         return self._corners
 
@@ -237,8 +247,10 @@ class World:
         kind = self._params["rope.type"]
         ctx = RopeContext(space=self.space, avatar=self.avatar.body, params=lambda: self._params,
                           corners=self.corners if kind == "straight" else None, blocks=self.block_set,
-                          emit=self._emit, bounds=self.bounds)
+                          emit=self._emit, bounds=self.bounds, extra={"objects": self.objects})
         self.avatar.body.activate()
+        if anchor.body.body_type == pymunk.Body.DYNAMIC:
+            anchor.body.activate()  # a sleeping crate must feel the rope
         self.rope = ROPE_TYPES[kind](ctx, anchor, length, self._params)
         self._update_sleep()
         a = anchor.world()
@@ -262,6 +274,8 @@ class World:
         """Respawn the avatar at the spawn point and remove the rope."""
         self._actions.append(["reset"])
         self._respawn()
+        if self.objects is not None:
+            self.objects.reset()
 
     def _respawn(self) -> None:
         if self.rope is not None:
@@ -287,6 +301,7 @@ class World:
         n = p["physics.substeps"]
         h = dt / n
         rope = self.rope
+        objects = self.objects
         self.last_commands = {"move": list(self._move), "jump": self._jump, "actions": self._actions}
         self._actions = []
         # 1. commands
@@ -296,21 +311,27 @@ class World:
             self._reel(rope, dt)
         # 2. substeps
         on_rope = rope is not None
+        peak = 0.0  # the highest tension of the frame's substeps: a jerk snaps a rope too
         for _ in range(n):
             self.avatar.control(h, self._move[0], p, on_rope)
             if rope is not None:
                 rope.pre_substep(h)
+            if objects is not None:
+                objects.pre_substep(h)
             self.space.step(h)
             if rope is not None:
                 rope.post_substep(h)
+                peak = max(peak, rope.tension)
         # 3. bookkeeping
         self.avatar.update_contacts()
         self.t += dt
         self.steps += 1
         if rope is not None:
             rope.post_frame(dt)
-            self._check_rope(rope)
+            self._check_rope(rope, peak)
         self._check_avatar()
+        if objects is not None:
+            self._check_objects(objects)
 
     def _reel(self, rope, dt: float) -> None:
         """Up pays out, down reels in, within [min, max]. The winch ramps its speed up and down
@@ -343,10 +364,10 @@ class World:
         if new != rest:
             rope.set_rest_length(new)
 
-    def _check_rope(self, rope) -> None:
+    def _check_rope(self, rope, peak: float = 0.0) -> None:
         limit = self._params["rope.break_tension"]
-        if limit > 0.0 and rope.tension > limit:
-            tension = rope.tension
+        tension = max(peak, rope.tension)
+        if limit > 0.0 and tension > limit:
             self._remove_rope("snapped")
             self._emit("rope_snapped", tension=float(tension), break_tension=float(limit))
             return
@@ -363,6 +384,20 @@ class World:
             self._emit("avatar_fault", reason="non-finite avatar state" if bad else "avatar left the level")
             self._respawn()
 
+    def _check_objects(self, objects) -> None:
+        for i in objects.faults(self.bounds):
+            body = objects.boxes[i][0]
+            if self.rope is not None and any(a.body is body for a in self._rope_anchors()):
+                self._remove_rope("fault")
+                self._emit("rope_fault", reason="the rope's object left the level")
+            name = objects.specs[objects.bodies.index(body)].name
+            objects.respawn(i)
+            self._emit("object_fault", name=name, reason="object left the level or went non-finite")
+
+    def _rope_anchors(self) -> list:
+        rope = self.rope
+        return [rope.anchor] + [p.anchor for p in getattr(rope, "pivots", [])]
+
     # --- state ------------------------------------------------------------------------
     def _emit(self, kind: str, **data) -> None:
         self._events.append({"t": self.t, "kind": kind, **data})
@@ -378,6 +413,8 @@ class World:
         e = 0.5 * b.mass * (b.velocity.x ** 2 + b.velocity.y ** 2) + b.mass * g * b.position.y
         if self.rope is not None:
             e += self.rope.energy(g)
+        if self.objects is not None:
+            e += self.objects.energy(g)
         return float(e)
 
     def counts(self) -> dict[str, int]:
@@ -391,4 +428,7 @@ class World:
             r = self.rope
             rope = {"type": r.kind, "points": np.asarray(r.points()).tolist(), "length": float(r.length),
                     "rest_length": float(r.rest_length), "tension": float(r.tension)}
-        return {"t": self.t, "avatar": self.avatar.state().as_dict(), "rope": rope}
+        out = {"t": self.t, "avatar": self.avatar.state().as_dict(), "rope": rope}
+        if self.objects is not None:
+            out["objects"] = self.objects.state()
+        return out

@@ -10,6 +10,12 @@ each way per substep, so no Python loop runs over the points in the step.
 Spring rope: compliant segments, compliance = l / EA per segment (XPBD), plus
 implicit axial damping; or the prototype's explicit force law as reference.
 Rigid rope: balls about one spacing in diameter, inextensible segments.
+
+Anchor on a moving body: node 0 is the anchor point, read from its body each substep (so it
+follows a platform, a crate or a lever). On a dynamic body it takes part in the projection with
+the body's effective inverse mass at the point along the first segment (coupling.py), and its
+correction goes back to the body as a positional and a velocity impulse at the point: the rope
+pulls the crate as hard as the crate pulls the rope. Kinematic and static anchors have w = 0.
 """
 from __future__ import annotations
 
@@ -21,6 +27,7 @@ import pymunk.batch as pb
 
 from . import chain_solver
 from .base import ROPE_FILTER, Anchor, Rope, RopeContext
+from .coupling import apply_correction, is_dynamic, point_inverse_mass
 
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 _FIELDS_ID = pb.BodyFields.BODY_ID | _FIELDS
@@ -106,6 +113,9 @@ class ChainRope(Rope):
         self._rechoose()
         self._x = np.array([complex(*a)] + [complex(*bd.position) for bd in self.bodies] + [complex(*b)])
         self._v = np.zeros_like(self._x)
+        self._dynamic_anchor = is_dynamic(anchor.body)
+        self._anchor_v0 = 0j  # anchor point velocity before space.step (dynamic anchor)
+        self.anchor_tension = 0.0
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -142,25 +152,45 @@ class ChainRope(Rope):
         self.mirror.write(x[1:], v[1:])
         self._x, self._v = x, v
 
-    def _weights(self) -> np.ndarray:
+    def _weights(self, x: np.ndarray | None = None) -> np.ndarray:
         w = self._w
         w[-1] = 1.0 / self.ctx.avatar.mass  # avatar.mass is a live parameter
-        if not self.anchor.is_static:
-            body = self.anchor.body
-            w[0] = 0.0 if body.body_type == pymunk.Body.KINEMATIC else 1.0 / body.mass
+        w[0] = 0.0
+        if self._dynamic_anchor:
+            if x is None:
+                x = self._x
+            d = x[1] - x[0]
+            n = d / abs(d) if abs(d) > 1e-12 else 1.0 + 0j
+            w[0] = point_inverse_mass(self.anchor.body, (x[0].real, x[0].imag), (n.real, n.imag))
         return w
+
+    def _push_anchor(self, x0: complex, v0: complex, x1: complex, v1: complex, w0: float, h: float) -> None:
+        """Give the anchor's body the correction the projection made to node 0 (see coupling.py)."""
+        if not self._dynamic_anchor or w0 <= 0.0:
+            return
+        p = (x1 - x0) / w0
+        j = (v1 - v0) / w0
+        if p == 0 and j == 0:
+            return
+        apply_correction(self.anchor.body, (x0.real, x0.imag), (p.real, p.imag), (j.real, j.imag), h)
 
     # --- stepping -------------------------------------------------------------------
     def pre_substep(self, h: float) -> None:
+        if self._dynamic_anchor:
+            va = self.anchor.velocity()
+            self._anchor_v0 = complex(va[0], va[1])
         if self.method != "explicit":
             return
         x, v = self._gather()
         k = self._stiffness / self.rest
         b = self._damping / self.rest
         f = chain_solver.explicit_forces(x, v, self.rest, k, b)
-        w = self._weights()
+        w = self._weights(x)
         v = v + h * f * w
         self._scatter(x, v)
+        if self._dynamic_anchor and w[0] > 0.0:  # the spring's pull on the anchor's body
+            j = h * f[0]
+            apply_correction(self.anchor.body, (x[0].real, x[0].imag), (0.0, 0.0), (j.real, j.imag), h)
         self.tension = float(max(k[-1] * (abs(x[-1] - x[-2]) - self.rest[-1]), 0.0))
 
     def post_substep(self, h: float) -> None:
@@ -168,7 +198,8 @@ class ChainRope(Rope):
             self._x, self._v = self._gather()
             return
         x, v = self._gather()
-        w = self._weights()
+        w = self._weights(x)
+        w0 = float(w[0])
         if self.compliant:
             alpha_t = self.rest / self._stiffness / (h * h)
         else:
@@ -185,13 +216,15 @@ class ChainRope(Rope):
             xn, touched = blocks.push_out(xn, self.radius, self._movable)
             if not touched:
                 break
+        v_in0 = v[0]
         v = v + (xn - x) / h
         if self.compliant and self._damping > 0.0:
             # pymunk moves positions before it adds gravity to the velocities, so this step's
             # g·h is not yet a stretch rate: damp without it, or damping would eat gravity.
             g = self._pending_gravity(h)
             v = chain_solver.damp(v - g, xn, w, h * self._damping / self.rest) + g
-        self._scatter(xn, v)
+        self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
+        self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
         self.tension = float(lam[-1] / (h * h))
         self.anchor_tension = float(lam[0] / (h * h))
 
@@ -199,6 +232,11 @@ class ChainRope(Rope):
         gx, gy = self.ctx.space.gravity
         g = np.full(len(self._w), complex(gx, gy) * h)
         g[self._w == 0.0] = 0.0
+        if self._dynamic_anchor:
+            # The anchor's body took gravity and its contacts' and joints' impulses this step
+            # (a lever's pin cancels gravity): its pending velocity change is what it measured.
+            va = self.anchor.velocity()
+            g[0] = complex(va[0], va[1]) - self._anchor_v0
         return g
 
     # --- control --------------------------------------------------------------------

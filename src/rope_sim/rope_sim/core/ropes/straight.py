@@ -28,8 +28,24 @@ segment (one-sided: a slack rope does not push) with implicit axial damping, the
 avatar out of any block the projection pulled it into, re-projecting (contact wins) -- each
 move of the avatar is swept for corners like the first.
 
-Pivots are Anchors (body + local point) so that later they can ride on moving bodies; today the
-corners are the static level's.
+Moving bodies (level objects, see core/objects.py). Pivots are Anchors (body + local point), so a
+pivot on a crate, platform or lever rides on it. Besides the level's static corners (the swept
+triangle above), the moving boxes wrap the rope by penetration: after the sweep, if the moving
+segment (last pivot -> avatar) crosses a moving box (a vectorised separating-axis test against
+every box's four world corners of this substep), the rope bends round the box's corner on the
+side that deflects it least (the corner of largest angle, seen from the last pivot, on the side
+whose largest angle is smaller), repeated up to four times. A substep moves the rope by
+millimetres to centimetres, so this is the side the rope came from. Only the moving segment
+is tested: a box pushed into an older, fixed segment passes through it (a known limit).
+
+While any fixed point (the anchor or a pivot) is on a non-static body the whole polyline is one
+constraint, sum of segment lengths <= total rest length (a frictionless rope sliding over its
+pivots): a platform carrying the anchor away pulls the rope over the corners, and the rope's
+tension acts on every dynamic body it touches -- the anchor's body along the first segment,
+a pivot's body along the bisector of its bend -- each with its effective inverse mass at the
+point (coupling.py); the correction goes back to the bodies as position and velocity changes,
+so the pull is equal and opposite. With only static fixed points this is exactly the
+one-segment solve above (the fixed lengths do not change).
 """
 from __future__ import annotations
 
@@ -42,6 +58,7 @@ import pymunk
 
 from . import chain_solver
 from .base import SOLID_MASK, Anchor, Rope, RopeContext
+from .coupling import is_dynamic
 
 PIVOT_EPS = 1e-3  # m: pivot offset from the corner, outward along the corner's diagonal
 UNWRAP_SIN = 1e-3  # sin of the unwrap hysteresis angle (~0.06 degrees)
@@ -50,6 +67,9 @@ EXCLUDE_NEAR = 3 * PIVOT_EPS  # corners this near the sweep's apex are the pivot
 MAX_WRAPS = 64  # per substep: a guard, a real sweep meets far fewer corners
 _SIN_TOL = 1e-9  # "strictly inside" tolerance, as a sine of the angle
 _TIE = 1e-9  # corners this close in angle count as one direction: the farthest wins
+BOX_TOL = 1e-4  # m: a segment must cross a moving box by more than this to wrap it
+BOX_SHRINK = 2e-3  # m: the segment's start is pulled in by this (an anchor lies on a box's face)
+MAX_BOX_WRAPS = 4  # per substep
 
 _DIAGONALS = np.array([(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]) / math.sqrt(2.0)
 _SOLID = pymunk.ShapeFilter(mask=SOLID_MASK)
@@ -93,6 +113,10 @@ class StraightRope(Rope):
         self.candidates = 0  # corners handed to the wrap test so far (from the index)
         self.sweeps = 0
         self.passes = 0
+        self._objects = ctx.extra.get("objects") if ctx.extra else None
+        self._fixed_ref = 0.0  # fixed length the moving segment's rest length is measured against
+        self._moving = not anchor.is_static  # a fixed point on a non-static body: general solve
+        self._body_v0: list = []  # (body, v, w) of dynamic fixed bodies before space.step
 
     # --- geometry -------------------------------------------------------------------
     def _fixed_points(self) -> list[np.ndarray]:
@@ -205,11 +229,12 @@ class StraightRope(Rope):
             self._add_pivot(q, idx, s)
             a0 = x
 
-    def _add_pivot(self, q: np.ndarray, corner: int, sign: int) -> None:
+    def _add_pivot(self, q: np.ndarray, corner: int, sign: int, body: pymunk.Body | None = None) -> None:
         p = self._last_point()
-        body = self.ctx.space.static_body
+        body = body if body is not None else self.ctx.space.static_body
         self.pivots.append(Pivot(Anchor.at(body, q), corner, sign))
         self._last_rest = max(self._last_rest - math.hypot(*(q - p)), MIN_LAST)
+        self._fixed_changed()
         self.wraps += 1
         self.ctx.emit("wrap", point=[float(q[0]), float(q[1])])
 
@@ -228,15 +253,80 @@ class StraightRope(Rope):
                 return
             self.pivots.pop()
             self._last_rest += nu
+            self._fixed_changed()
             self.unwraps += 1
             self.ctx.emit("unwrap", point=[float(q[0]), float(q[1])])
             # Straightening swept the triangle (prev, q, a): wrap anything it passed over.
             self._sweep(q, a)
 
+    def _fixed_changed(self) -> None:
+        """After a pivot came or went: re-measure what moves and the fixed length."""
+        self._moving = not self.anchor.is_static or any(not p.anchor.is_static for p in self.pivots)
+        if self._moving:
+            self._fixed_ref = self._fixed_length()
+
+    # --- moving boxes ---------------------------------------------------------------
+    def _wrap_boxes(self, a: np.ndarray) -> None:
+        """Bend the moving segment round any moving box it crosses (see the module docstring)."""
+        objs = self._objects
+        if objs is None or not objs.boxes:
+            return
+        bodies, corners = objs.box_geometry()
+        for _ in range(MAX_BOX_WRAPS):
+            p = self._last_point()
+            d = a - p
+            length = math.hypot(*d)
+            if length < 4 * BOX_SHRINK:
+                return
+            u = d / length
+            ps = p + BOX_SHRINK * u
+            rel = corners - ps  # (k, 4, 2)
+            side = u[0] * rel[..., 1] - u[1] * rel[..., 0]  # signed distance from the line
+            along = rel[..., 0] * u[0] + rel[..., 1] * u[1]
+            hit = (side.max(axis=1) > BOX_TOL) & (side.min(axis=1) < -BOX_TOL)
+            hit &= (along.max(axis=1) > BOX_TOL) & (along.min(axis=1) < length - BOX_SHRINK - BOX_TOL)
+            for e in ((1, 0), (3, 0)):  # the box's own two axes
+                ax = corners[:, e[0]] - corners[:, e[1]]
+                ax = ax / np.maximum(np.hypot(ax[:, 0], ax[:, 1]), 1e-12)[:, None]
+                cp = np.einsum("kcj,kj->kc", corners, ax)
+                s0, s1 = ps @ ax.T, a @ ax.T
+                hit &= (np.maximum(s0, s1) > cp.min(axis=1) + BOX_TOL) & (np.minimum(s0, s1) < cp.max(axis=1) - BOX_TOL)
+            if not hit.any():
+                return
+            cand = np.flatnonzero(hit)
+            k = int(cand[np.argmin(along[cand].min(axis=1))])  # the box met first from p
+            c = corners[k]
+            r = c - p
+            cr = u[0] * r[:, 1] - u[1] * r[:, 0]
+            ang = np.arctan2(np.abs(cr), r @ u)
+            best = None
+            for sgn in (1.0, -1.0):
+                on = sgn * cr > 0.0
+                if on.any():
+                    j = int(np.flatnonzero(on)[np.argmax(ang[on])])
+                    if best is None or ang[j] < best[1]:
+                        best = (j, ang[j])
+            if best is None:
+                return
+            cj = c[best[0]]
+            out = cj - c.mean(axis=0)
+            q = cj + PIVOT_EPS * out / max(math.hypot(*out), 1e-12)
+            if math.hypot(*(q - p)) < EXCLUDE_NEAR:
+                return
+            sign = 1 if _cross(q - p, a - q) > 0.0 else -1
+            self._add_pivot(q, -1, sign, bodies[k])
+
     # --- stepping -------------------------------------------------------------------
     def pre_substep(self, h: float) -> None:
         v = self.ctx.avatar.velocity
         self._v_start = (v.x, v.y)  # after the avatar's control, as space.step will see it
+        if self._moving:
+            seen = []
+            for an in [self.anchor] + [p.anchor for p in self.pivots]:
+                b = an.body
+                if is_dynamic(b) and not any(b is s[0] for s in seen):
+                    seen.append((b, b.velocity, b.angular_velocity))
+            self._body_v0 = seen
 
     def post_substep(self, h: float) -> None:
         av = self.ctx.avatar
@@ -250,8 +340,11 @@ class StraightRope(Rope):
             v1 = av.velocity
             a1 = a1 + h * (np.array((v1.x, v1.y)) - self._v_start)
             self._v_start = None
+        if self._moving:
+            self._follow_bodies(h)
         self._sweep(self._a0.copy(), a1)
         self._unwrap(a1)
+        self._wrap_boxes(a1)
         if self._reel_steps > 0:
             d = self._reel_pending / self._reel_steps
             self._last_rest = max(self._last_rest + d, MIN_LAST)
@@ -304,7 +397,22 @@ class StraightRope(Rope):
                 moved = True
         return moved
 
+    def _follow_bodies(self, h: float) -> None:
+        """Moving fixed points: predict the dynamic bodies as the avatar is (symplectic Euler), and
+        let the rope slide over its pivots: the moving segment takes up what the fixed ones lost."""
+        for body, v0, w0 in self._body_v0:
+            v, p = body.velocity, body.position
+            body.position = (p.x + h * (v.x - v0.x), p.y + h * (v.y - v0.y))
+            body.angle = body.angle + h * (body.angular_velocity - w0)
+        self._body_v0 = []
+        fixed = self._fixed_length()
+        self._last_rest = max(self._last_rest - (fixed - self._fixed_ref), MIN_LAST)
+        self._fixed_ref = fixed
+
     def _project(self, h: float, a: np.ndarray, lam: np.ndarray, damp: bool) -> None:
+        if self._moving:
+            self._project_general(h, a, lam, damp)
+            return
         av = self.ctx.avatar
         last = self._last_anchor()
         q = last.world()
@@ -329,6 +437,107 @@ class StraightRope(Rope):
         dq = zn[0] - z[0]
         if w0 > 0.0:  # a pivot on a dynamic body takes its share as an impulse
             body.apply_impulse_at_world_point((dq.real / (h * w0), dq.imag / (h * w0)), tuple(q))
+
+    def _project_general(self, h: float, a: np.ndarray, lam: np.ndarray, damp: bool) -> None:
+        """The whole polyline as one unilateral constraint, sum of lengths <= rest (module docstring)."""
+        av = self.ctx.avatar
+        anchors = [self.anchor] + [p.anchor for p in self.pivots]
+        bodies: list = []
+        owner = np.full(len(anchors), -1, dtype=np.intp)
+        for i, an in enumerate(anchors):
+            if is_dynamic(an.body):
+                for k, b in enumerate(bodies):
+                    if b is an.body:
+                        owner[i] = k
+                        break
+                else:
+                    owner[i] = len(bodies)
+                    bodies.append(an.body)
+        fixed = np.array([complex(*an.world()) for an in anchors])
+        nb = len(bodies)
+        inv_m = np.array([1.0 / b.mass for b in bodies])
+        inv_i = np.array([1.0 / b.moment if math.isfinite(b.moment) and b.moment > 0 else 0.0 for b in bodies])
+        cog = np.array([complex(*b.local_to_world(b.center_of_gravity)) for b in bodies])
+        on = owner >= 0
+        r0 = np.zeros(len(anchors), dtype=complex)
+        r0[on] = fixed[on] - cog[owner[on]]
+        dc = np.zeros(nb, dtype=complex)
+        dth = np.zeros(nb)
+        w_av = 1.0 / av.mass
+        a0 = complex(a[0], a[1])
+        z_av = a0
+        rest_last = self._last_rest
+        total_rest = self._fixed_ref + rest_last
+        alpha = rest_last / self._stiffness / (h * h)
+        iterations = int(self.ctx.params()["physics.iterations"])
+        tol = 1e-7 * rest_last
+        self.passes = iterations
+
+        def geometry():
+            pts = fixed.copy()
+            if nb:
+                pts[on] = cog[owner[on]] + dc[owner[on]] + np.exp(1j * dth[owner[on]]) * r0[on]
+            z = np.append(pts, z_av)
+            d = z[1:] - z[:-1]
+            ln = np.maximum(np.abs(d), 1e-12)
+            n = d / ln
+            g = np.append(0j, n) - np.append(n, 0j)  # dC/dz of every point
+            return z, float(ln.sum()), g
+
+        def body_grads(z, g):
+            gl = np.zeros(nb, dtype=complex)
+            ga = np.zeros(nb)
+            if nb:
+                r = z[:-1][on] - (cog + dc)[owner[on]]
+                np.add.at(gl, owner[on], g[:-1][on])
+                np.add.at(ga, owner[on], (r.conj() * g[:-1][on]).imag)  # r × g
+            return gl, ga
+
+        active = False
+        z, total, g = geometry()
+        for passes in range(iterations):
+            r = total - total_rest - alpha * lam[0]
+            active = r > 0.0 or lam[0] > 0.0
+            if not active or abs(r) < tol:
+                self.passes = passes
+                break
+            gl, ga = body_grads(z, g)
+            wsum = w_av * abs(g[-1]) ** 2 + float(np.sum(inv_m * np.abs(gl) ** 2 + inv_i * ga ** 2))
+            dlam = r / (wsum + alpha)
+            new = max(lam[0] + dlam, 0.0)
+            dlam = new - lam[0]
+            lam[0] = new
+            z_av = z_av - w_av * g[-1] * dlam
+            dc -= inv_m * gl * dlam
+            dth -= inv_i * ga * dlam
+            z, total, g = geometry()
+        # Positions and velocities follow the moves (Δv = Δx / h).
+        v_av = complex(av.velocity.x, av.velocity.y) + (z_av - a0) / h
+        vb = np.array([complex(*b.velocity) for b in bodies]) + dc / h
+        wb = np.array([b.angular_velocity for b in bodies]) + dth / h
+        if damp and active and self._damping > 0.0:
+            gl, ga = body_grads(z, g)
+            # The stretch rate of the whole rope, including the points on kinematic bodies.
+            vel = np.array([complex(*an.body.velocity_at_world_point((p.real, p.imag)))
+                            for an, p in zip(anchors, z[:-1])])
+            if nb:
+                rr = z[:-1][on] - (cog + dc)[owner[on]]
+                vel[on] = vb[owner[on]] + 1j * wb[owner[on]] * rr
+            u = float(np.sum((g[:-1].conj() * vel).real)) + float((g[-1].conj() * v_av).real)
+            wsum = w_av + float(np.sum(inv_m * np.abs(gl) ** 2 + inv_i * ga ** 2))
+            mu = u / (wsum + 1.0 / (h * self._damping / rest_last))
+            v_av -= w_av * g[-1] * mu
+            vb -= inv_m * gl * mu
+            wb -= inv_i * ga * mu
+        av.position = (float(z_av.real), float(z_av.imag))
+        av.velocity = (float(v_av.real), float(v_av.imag))
+        for k, b in enumerate(bodies):
+            b.angle = b.angle + float(dth[k])
+            c = cog[k] + dc[k]
+            off = b.local_to_world(b.center_of_gravity) - b.position  # the cog, rotated
+            b.position = (float(c.real) - off.x, float(c.imag) - off.y)
+            b.velocity = (float(vb[k].real), float(vb[k].imag))
+            b.angular_velocity = float(wb[k])
 
     # --- control --------------------------------------------------------------------
     @property

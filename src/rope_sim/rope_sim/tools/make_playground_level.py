@@ -1,0 +1,135 @@
+"""Generate levels/playground.tmx: one screen with every level-object type (docs/readme/objects.md).
+
+Same frame as the default level (1600 x 896 px, 16 px tiles, 50 px per metre, spawn on the floor):
+a platform gliding under the ceiling to hook, a light crate on the floor to reel in, a heavy crate
+that pulls you instead, a conveyor, a lever on a post, an elevator on a polyline path, and plain
+blocks to swing from and wrap around. The layout below is the single source of the map;
+tests/test_objects.py checks the committed file matches it.
+
+    python -m rope_sim.tools.make_playground_level            # rewrite levels/playground.tmx
+    python -m rope_sim.tools.make_playground_level --check    # exit 1 if the file is out of date
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .make_default_level import COLS, PIXELS_PER_METER, ROWS, TILE_IMAGE, TILE_PX, default_levels_dir, render_png
+
+# Solid rectangles in tiles, (col0, row0, col1, row1) half-open, row 0 = BOTTOM row (0.32 m tiles).
+FEATURES: dict[str, tuple[int, int, int, int]] = {
+    "floor": (0, 0, 100, 2),            # top surface y = 0.64
+    "ceiling": (0, 55, 100, 56),        # underside y = 17.6
+    "left_wall": (0, 2, 1, 55),         # inner face x = 0.32
+    "right_wall": (99, 2, 100, 55),     # inner face x = 31.68
+    "left_block": (6, 28, 18, 30),      # floating, x 1.92 .. 5.76, y 8.96 .. 9.6: swing from it
+    "peg": (44, 22, 46, 24),            # 2 x 2 tiles at x 14.08 .. 14.72, y 7.04 .. 7.68: wrap round it
+    "lever_post": (81, 2, 82, 8),       # x 25.92 .. 26.24, top y = 2.56: carries the lever
+    "right_slab": (70, 44, 90, 46),     # floating, x 22.4 .. 28.8, y 14.08 .. 14.72: swing to the lever
+}
+
+# Objects in Tiled pixels (x, y of the top-left corner, y down), with typed custom properties.
+SPAWN_PX = {"x": 185, "y": (ROWS - 2) * TILE_PX - 30, "width": 30, "height": 30}  # centre x = 4 m
+FLOOR_PX = (ROWS - 2) * TILE_PX  # y of the floor's top surface in Tiled pixels (864)
+OBJECTS: list[dict] = [
+    # A platform gliding 10 m left and right under the ceiling (centre y = 12 m, x 8 .. 18 m): hook it.
+    {"name": "ceiling_platform", "type": "platform", "x": 325, "y": 288, "width": 150, "height": 16,
+     "props": {"dx": ("float", 10.0), "dy": ("float", 0.0), "speed": ("float", 1.5)}},
+    # Light crate (0.5 m, 1 kg) on the floor, 4.75 m right of the spawn: fire right, reel in.
+    {"name": "light_crate", "type": "crate", "x": 425, "y": FLOOR_PX - 25, "width": 25, "height": 25,
+     "props": {"mass": ("float", 1.0)}},
+    # Heavy crate (1 m, 200 kg): reeling in pulls the avatar to it.
+    {"name": "heavy_crate", "type": "crate", "x": 625, "y": FLOOR_PX - 50, "width": 50, "height": 50,
+     "props": {"mass": ("float", 200.0), "friction": ("float", 0.9)}},
+    # Conveyor on the floor, x 17 .. 21 m, top surface y = 0.96 m, moving things to the right.
+    {"name": "conveyor", "type": "conveyor", "x": 850, "y": FLOOR_PX - 16, "width": 200, "height": 16,
+     "props": {"surface_speed": ("float", 1.5)}},
+    # Lever: a 3 m x 0.2 m plank pinned at its centre (26.08, 2.76) m over the post, +-30 degrees.
+    {"name": "lever", "type": "lever", "x": 1229, "y": 753, "width": 150, "height": 10,
+     "props": {"mass": ("float", 3.0), "min_angle": ("float", -30.0), "max_angle": ("float", 30.0)}},
+    # Elevator: a 1.6 m platform going 5 m up and down at x = 29.6 m (a polyline path).
+    {"name": "elevator", "type": "platform", "x": 1480, "y": 846, "polyline": "0,0 0,-250",
+     "props": {"width": ("float", 1.6), "height": ("float", 0.32), "speed": ("float", 1.0)}},
+]
+
+
+def grid() -> list[list[bool]]:
+    """The solid tiles, bottom row first."""
+    solid = [[False] * COLS for _ in range(ROWS)]
+    for c0, r0, c1, r1 in FEATURES.values():
+        for r in range(r0, r1):
+            for c in range(c0, c1):
+                solid[r][c] = True
+    return solid
+
+
+def _object_xml(oid: int, obj: dict) -> str:
+    attrs = f'id="{oid}" name="{obj["name"]}" type="{obj["type"]}" x="{obj["x"]:g}" y="{obj["y"]:g}"'
+    if "width" in obj:
+        attrs += f' width="{obj["width"]:g}" height="{obj["height"]:g}"'
+    inner = ""
+    if obj.get("props"):
+        rows = "".join(f'    <property name="{k}" type="{t}" value="{v:g}"/>\n' for k, (t, v) in obj["props"].items())
+        inner += f"   <properties>\n{rows}   </properties>\n"
+    if "polyline" in obj:
+        inner += f'   <polyline points="{obj["polyline"]}"/>\n'
+    if not inner:
+        return f"  <object {attrs}/>\n"
+    return f"  <object {attrs}>\n{inner}  </object>\n"
+
+
+def render_tmx() -> str:
+    """The map as Tiled 1.10 XML with CSV tile data."""
+    rows_top_down = grid()[::-1]  # Tiled stores the top row first
+    csv = ",\n".join(",".join("1" if s else "0" for s in row) for row in rows_top_down)
+    s = SPAWN_PX
+    objects = f'  <object id="1" name="spawn" type="spawn" x="{s["x"]}" y="{s["y"]}" width="{s["width"]}" ' \
+              f'height="{s["height"]}"/>\n'
+    objects += "".join(_object_xml(i + 2, o) for i, o in enumerate(OBJECTS))
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<map version="1.10" tiledversion="1.10.2" orientation="orthogonal" renderorder="right-down" \
+width="{COLS}" height="{ROWS}" tilewidth="{TILE_PX}" tileheight="{TILE_PX}" infinite="0" \
+nextlayerid="3" nextobjectid="{len(OBJECTS) + 2}">
+ <properties>
+  <property name="pixels_per_meter" type="float" value="{PIXELS_PER_METER:g}"/>
+ </properties>
+ <tileset firstgid="1" name="black" tilewidth="{TILE_PX}" tileheight="{TILE_PX}" tilecount="1" columns="1">
+  <image source="{TILE_IMAGE}" width="{TILE_PX}" height="{TILE_PX}"/>
+ </tileset>
+ <layer id="1" name="terrain" width="{COLS}" height="{ROWS}">
+  <data encoding="csv">
+{csv}
+</data>
+ </layer>
+ <objectgroup id="2" name="objects">
+{objects} </objectgroup>
+</map>
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output .tmx path (default: levels/playground.tmx in the source tree)")
+    ap.add_argument("--check", action="store_true", help="only check the file is up to date")
+    args = ap.parse_args(argv)
+    out = args.out or default_levels_dir() / "playground.tmx"
+    text = render_tmx()
+    if args.check:
+        current = out.read_text(encoding="utf-8") if out.is_file() else None
+        if current != text:
+            print(f"{out} is out of date; run python -m rope_sim.tools.make_playground_level", file=sys.stderr)
+            return 1
+        return 0
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text, encoding="utf-8")
+    image = out.parent / TILE_IMAGE
+    if not image.is_file():  # shared with default.tmx; written by make_default_level
+        image.write_bytes(render_png())
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
