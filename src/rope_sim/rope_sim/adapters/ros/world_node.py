@@ -1,0 +1,136 @@
+"""The physics node ``/world``: steps the shared World and publishes the scene.
+
+Parameters: every row of the parameter table with ``node == 'world'``. Interface (names relative
+to the node's namespace; ``/clock`` is absolute):
+
+- subscribes ``cmd_vel`` (geometry_msgs/Twist), ``joy`` (sensor_msgs/Joy);
+- services ``~/reset`` (std_srvs/Trigger), ``~/pause`` (std_srvs/SetBool), ``~/step`` (Trigger);
+- publishes ``/clock``, ``avatar/odom``, ``map`` (latched), ``markers``, ``diagnostics``, ``events``.
+
+See docs/readme/ros.md for types, units and frames.
+"""
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Joy
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
+
+from . import messages as M
+from .params_bridge import ParamGuard, declare_from_table
+
+__all__ = ["WorldNode", "LATCHED_QOS", "DIAGNOSTICS_PERIOD_S"]
+
+#: Transient-local, reliable, depth 1: a late subscriber (with the same durability) gets the last.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSTICS_PERIOD_S = 1.0  # s (wall) between /diagnostics messages and level-marker refreshes
+WARN_THROTTLE_S = 2.0  # s between repeated warnings about ignored input
+
+
+class WorldNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("world", **kwargs)
+        self.initial = declare_from_table(self, "world")  # ParamError on a bad override
+        self.core = None
+        self._timer = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    # --- set-up ---------------------------------------------------------------------------------
+    def attach(self, core) -> None:
+        """Connect to the shared SimCore: parameters, topics, services, timers."""
+        self.core = core
+        guard = ParamGuard("world", lambda: core.current("world"), core.set_params)
+        self.add_pre_set_parameters_callback(guard.pre_set)
+        self.add_on_set_parameters_callback(guard.on_set)
+
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
+        self.pub_odom = self.create_publisher(Odometry, "avatar/odom", 10)
+        self.pub_map = self.create_publisher(OccupancyGrid, "map", LATCHED_QOS)
+        # Two writers on /markers, both latched: the level (CUBE_LIST, sent at start, on a level
+        # change and refreshed each second for volatile subscribers) and the moving parts.
+        self.pub_level_markers = self.create_publisher(MarkerArray, "markers", LATCHED_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, "markers", LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.pub_events = self.create_publisher(String, "events", 50)
+
+        self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 10)
+        self.create_subscription(Joy, "joy", self._on_joy, 10)
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        self.create_service(SetBool, "~/pause", self._srv_pause)
+        self.create_service(Trigger, "~/step", self._srv_step)
+
+        core.on_state.append(self._publish_state)
+        core.on_level.append(self._publish_level)
+        core.on_timing.append(self._make_timer)
+        self._make_timer()
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=self._steady)
+        self._publish_level()
+        self._publish_state([])
+
+    def _make_timer(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        # Wall (steady) clock: the node publishes /clock itself, so it must never wait on it.
+        self._timer = self.create_timer(1.0 / self.core.tick_rate(), self._on_tick, clock=self._steady)
+
+    # --- callbacks --------------------------------------------------------------------------------
+    def _on_tick(self) -> None:
+        self.core.tick(time.monotonic())
+
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        reason = self.core.on_cmd_vel(msg.linear.x, msg.linear.y, msg.linear.z, time.monotonic())
+        if reason:
+            self.get_logger().warning(f"ignored /cmd_vel: {reason}", throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _on_joy(self, msg: Joy) -> None:
+        reason, done = self.core.on_joy(list(msg.axes), list(msg.buttons), time.monotonic())
+        if reason:
+            self.get_logger().warning(f"ignored /joy: {reason}", throttle_duration_sec=WARN_THROTTLE_S)
+        for text in done:
+            self.get_logger().info(f"joy {text}")
+
+    def _srv_reset(self, request, response):
+        rep = self.core.reset()
+        response.success, response.message = rep.ok, rep.message
+        return response
+
+    def _srv_pause(self, request, response):
+        rep = self.core.set_paused(bool(request.data))
+        response.success, response.message = rep.ok, rep.message
+        return response
+
+    def _srv_step(self, request, response):
+        rep = self.core.step_once()
+        response.success, response.message = rep.ok, rep.message
+        return response
+
+    def _on_diagnostics(self) -> None:
+        core = self.core
+        self.pub_diag.publish(M.diagnostics_msg(core.stats(), core.world.t, core.ros["sim.real_time_factor"]))
+        self.pub_level_markers.publish(self._level_markers)
+
+    # --- publishing -------------------------------------------------------------------------------
+    def _publish_level(self) -> None:
+        core = self.core
+        self.pub_map.publish(M.occupancy_grid_msg(core.level, core.world.t))
+        self._level_markers = M.level_markers_msg(core.level, core.world.t)
+        self.pub_level_markers.publish(self._level_markers)
+
+    def _publish_state(self, events) -> None:
+        world = self.core.world
+        t = world.t
+        self.pub_clock.publish(M.clock_msg(t))
+        self.pub_odom.publish(M.odometry_msg(world, t))
+        self.pub_markers.publish(M.dynamic_markers_msg(world, t))
+        for event in events:
+            self.pub_events.publish(M.event_msg(event))

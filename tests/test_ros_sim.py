@@ -1,0 +1,749 @@
+"""Tests of the ``sim`` executable (/world and /rope in one process) and its adapters.
+
+The first part needs no ROS graph: the parameter file against the table, descriptors, message
+conversions and the SimCore's pacing, watchdog and input checks. The second part starts
+``python -m rope_sim.sim`` as a subprocess over real DDS on the loopback and talks to it with the
+rclpy client APIs ``ros2 param`` / ``ros2 service`` / ``ros2 topic`` use. One sim process serves
+the module (its own ROS domain); tests that need a known state call /world/reset first. Tests that
+stop the process start their own. Waits are generous; no assertion is about wall time.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rope_sim.adapters.ros import params_bridge as PB
+from rope_sim.adapters.ros.sim_core import (MAX_CATCHUP_STEPS, InputWatchdog, SimCore, check_live_spec,
+                                            check_record_path, check_twist, joy_input)
+from rope_sim.core import params as P
+from rope_sim.core.level import Level, load_level
+from rope_sim.paths import find_level
+
+REPO = Path(__file__).resolve().parents[1]
+PKG_DIR = REPO / "src" / "rope_sim"
+CONFIG = REPO / "config" / "rope_sim.yaml"
+SPAWN = (8.0, 0.94)
+DT = 1.0 / 60.0
+WAIT = 20.0  # s: upper bound of every wait for the sim (only bounds how long a failure takes)
+
+
+# =================================================================================================
+# No ROS graph
+# =================================================================================================
+
+def test_committed_parameter_file_matches_the_table():
+    assert CONFIG.read_text(encoding="utf-8") == PB.yaml_text(), (
+        "config/rope_sim.yaml is stale: run "
+        "python -m rope_sim.adapters.ros.params_bridge --write config/rope_sim.yaml")
+
+
+def test_parameter_file_holds_every_row_under_its_node_with_the_right_type():
+    yaml = pytest.importorskip("yaml")
+    doc = yaml.safe_load(CONFIG.read_text(encoding="utf-8"))
+
+    def flat(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from flat(v, prefix + k + ".")
+            else:
+                yield prefix + k, v
+
+    for node in PB.NODE_NAMES:
+        values = dict(flat(doc[node]["ros__parameters"]))
+        assert set(values) == {s.name for s in P.PARAMS if s.node == node}
+        for name, value in values.items():
+            spec = P.SPECS[name]
+            assert type(value) is spec.type, name  # 5.0 not 5 for doubles: ROS types are strict
+            assert value == spec.default, name
+
+
+def test_descriptors_carry_ranges_units_and_applies():
+    g = PB.descriptor_for(P.SPECS["gravity"])
+    assert g.floating_point_range[0].from_value == 0.0 and g.floating_point_range[0].to_value == 100.0
+    assert g.floating_point_range[0].step == 0.0 and not g.read_only
+    assert "m/s²" in g.description and "live" in g.description
+    r = PB.descriptor_for(P.SPECS["physics.rate"])
+    assert (r.integer_range[0].from_value, r.integer_range[0].to_value, r.integer_range[0].step) == (10, 1000, 1)
+    t = PB.descriptor_for(P.SPECS["rope.type"])
+    assert "spring, rigid, straight" in t.description and "next rope" in t.description
+    assert not t.floating_point_range and not t.integer_range
+    assert {s.name for s in PB.specs_for("rope")} == {s.name for s in P.PARAMS if s.node == "rope"}
+
+
+def test_param_guard_is_all_or_nothing_with_reasons():
+    applied = []
+    values = {s.name: s.default for s in PB.specs_for("rope")}
+    guard = PB.ParamGuard("rope", lambda: values, applied.append)
+    assert guard.check({"rope.min_length": 50.0})[1].startswith("parameter 'rope.min_length'")
+    assert "maximum" in guard.check({"rope.stiffness": 1e12})[1]
+    assert "one of" in guard.check({"rope.type": "wobbly"})[1]
+    assert guard.check({"rope.min_length": 50.0, "rope.max_length": 60.0}) == (
+        {"rope.min_length": 50.0, "rope.max_length": 60.0}, None)
+    assert applied == []
+    assert PB.coerce_for_ros(P.SPECS["gravity"], 5) == 5.0 and isinstance(
+        PB.coerce_for_ros(P.SPECS["gravity"], 5), float)
+    assert PB.coerce_for_ros(P.SPECS["physics.rate"], 30.0) == 30
+    assert PB.coerce_for_ros(P.SPECS["physics.rate"], 30.5) == 30.5  # left for the type check
+
+
+def test_occupancy_grid_rows_run_from_the_bottom():
+    from rope_sim.adapters.ros.messages import occupancy_grid_msg
+
+    solid = np.zeros((4, 5), bool)
+    solid[0, :] = True  # floor (bottom row)
+    solid[3, 4] = True  # one tile in the top-right corner
+    level = Level.from_grid(solid, 0.5, (1.25, 0.75))
+    msg = occupancy_grid_msg(level)
+    assert (msg.info.width, msg.info.height, msg.info.resolution) == (5, 4, 0.5)
+    assert (msg.info.origin.position.x, msg.info.origin.position.y) == (0.0, 0.0)
+    data = np.array(msg.data).reshape(4, 5)
+    assert data[0].tolist() == [100] * 5  # first row of data = bottom row (y in 0..0.5 m)
+    assert data[3, 4] == 100 and data[3, :4].tolist() == [0] * 4
+    assert msg.header.frame_id == "world"
+
+
+def test_messages_of_a_world_with_and_without_rope():
+    from rope_sim.adapters.ros import messages as M
+    from rope_sim.core.world import World
+
+    world = World(load_level(find_level("default")))
+    length, rest, tension = M.rope_scalars(world)
+    assert math.isnan(length) and math.isnan(rest) and tension == 0.0
+    assert M.rope_path_msg(world, 0.0).poses == []
+    kinds = {m.ns: m.action for m in M.dynamic_markers_msg(world, 0.0).markers}
+    assert kinds["rope"] == kinds["aim"] == 2  # DELETE
+    world.set_input(0.0, 1.0)
+    assert world.fire().ok
+    world.step()
+    path = M.rope_path_msg(world, world.t)
+    assert len(path.poses) >= 2
+    assert path.poses[0].pose.position.y == pytest.approx(8.32, abs=0.02)  # anchor first
+    assert path.poses[-1].pose.position.x == pytest.approx(world.avatar.body.position.x)
+    markers = {m.ns: m for m in M.dynamic_markers_msg(world, world.t).markers}
+    assert markers["rope"].type == markers["aim"].type == 4  # LINE_STRIP
+    assert markers["aim"].color.b > 0.9  # the blue aim line right after a fire
+    odom = M.odometry_msg(world, world.t)
+    assert (odom.header.frame_id, odom.child_frame_id) == ("world", "avatar")
+    events = world.pop_events()
+    decoded = [json.loads(M.event_json(e)) for e in events]
+    assert any(e["kind"] == "rope_attached" for e in decoded)
+    assert json.loads(M.event_json({"t": 0.0, "kind": "x", "v": np.float64("nan")}))["v"] is None
+    assert M.time_msg(1.5).sec == 1 and M.time_msg(1.5).nanosec == 500_000_000
+
+
+def test_input_checks():
+    assert check_twist(0.5, -1.0, 0.0) is None
+    assert "non-finite" in check_twist(float("nan"), 0.0, 0.0)
+    assert "out of range" in check_twist(0.0, 5e3, 0.0)
+    mapping = {s.name: s.default for s in P.PARAMS if s.name.startswith("joy.")}
+    assert joy_input([0.5, -1.0], [0, 1, 0], mapping) == (0.5, -1.0, False, True, False)
+    assert "axes" in joy_input([0.5], [0, 1, 0], mapping)
+    assert "buttons" in joy_input([0.5, 0.0], [1], mapping)
+    assert "non-finite" in joy_input([float("inf"), 0.0], [0, 0, 0], mapping)
+
+
+def test_watchdog_zeroes_stale_sources_and_sums_fresh_ones():
+    w = InputWatchdog(0.5)
+    w.update("cmd_vel", 1.0, 0.0, False, now=10.0)
+    w.update("joy", 0.5, 1.0, True, now=10.2)
+    assert w.held(10.3) == (1.0, 1.0, True)  # summed and clipped
+    assert w.held(10.6) == (0.5, 1.0, True)  # cmd_vel is stale
+    assert w.held(11.0) == (0.0, 0.0, False)
+
+
+def _core(**values) -> SimCore:
+    clock = [100.0]
+    core = SimCore(load_level(find_level("default")), values, wall=lambda: clock[0])
+    core.fake_clock = clock
+    return core
+
+
+def test_pacing_runs_fixed_steps_and_drops_a_backlog():
+    core = _core()
+    assert core.tick(100.0) == 1  # first tick
+    assert core.tick(100.0 + DT) == 1
+    assert core.tick(100.0 + 2 * DT + 0.3 * DT) == 1  # jitter does not add a step
+    assert core.tick(100.0 + 4 * DT) == 2  # a late tick catches up
+    assert core.tick(100.0 + 4 * DT + 10.0) == MAX_CATCHUP_STEPS  # far behind: no spiral
+    assert core.skipped_steps > 500
+    assert core.tick(100.0 + 5 * DT + 10.0) == 1  # and the backlog is gone
+    assert core.world.steps == 1 + 1 + 1 + 2 + MAX_CATCHUP_STEPS + 1
+    assert core.world.t == pytest.approx(core.world.steps * DT)
+
+
+def test_pause_step_and_input_timeout_in_the_core():
+    core = _core(**{"input.timeout": 0.5})
+    assert core.step_once().ok is False
+    assert core.set_paused(True).ok and core.tick(200.0) == 0
+    t0 = core.world.t
+    assert core.step_once().ok and core.world.t == pytest.approx(t0 + DT)
+    core.on_cmd_vel(1.0, 0.0, 0.0, now=core.fake_clock[0])
+    core.step_once()
+    assert core.world.move == (1.0, 0.0)
+    core.fake_clock[0] += 1.0  # no /cmd_vel for 1 s > input.timeout
+    core.step_once()
+    assert core.world.move == (0.0, 0.0)
+    assert core.release().message == "no rope"
+
+
+def test_core_rate_changes_notify_the_timer():
+    core = _core()
+    calls = []
+    core.on_timing.append(lambda: calls.append(core.tick_rate()))
+    core.set_params({"sim.real_time_factor": 2.0})
+    core.set_params({"physics.rate": 100})
+    core.set_params({"gravity": 1.0})  # no timing change
+    assert calls == [120.0, 200.0]
+    assert core.world.dt == pytest.approx(0.01)
+    core.set_params({"physics.rate": 1000, "sim.real_time_factor": 10.0})  # 10 000 steps/s wanted
+    assert core.tick_rate() == 500.0 and core.max_steps_per_tick() == 4 * 20
+    core.tick(200.0)
+    assert core.tick(200.0 + 1.0 / 500.0) == 20  # each tick runs 20 steps
+
+
+def test_core_set_params_level_rejection_changes_nothing():
+    core = _core()
+    world = core.world
+    with pytest.raises(ValueError, match="not found"):
+        core.set_params({"level": "no_such_level.tmx", "gravity": 3.0})
+    assert core.world is world and world.params["gravity"] == 9.81
+    core.set_params({"level": "default.tmx", "gravity": 3.0})  # same file: reloads it
+    assert core.world is not world and core.world.params["gravity"] == 3.0
+    assert core.world.t == world.t  # sim time never jumps back
+
+
+def test_record_settings_checks(tmp_path):
+    assert check_record_path(str(tmp_path / "x.rrd")) is None
+    assert "does not exist" in check_record_path(str(tmp_path / "missing" / "x.rrd"))
+    assert "directory" in check_record_path(str(tmp_path))
+    assert check_live_spec("serve") is None
+    assert check_live_spec("rerun+http://127.0.0.1:9876/proxy") is None
+    assert "127.0.0.1" in check_live_spec("rerun+http://0.0.0.0:9876/proxy")
+    assert check_live_spec("yes") is not None
+
+
+# =================================================================================================
+# Over DDS: the sim as a subprocess
+# =================================================================================================
+
+def _next_domain() -> int:
+    conftest = sys.modules.get("conftest")
+    gen = getattr(conftest, "_domains", None)
+    if gen is not None:
+        return next(gen)
+    return 1 + (os.getpid() * 7 + int(time.time())) % 101
+
+
+def _env(domain: int) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys([str(PKG_DIR)] + [
+        p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    return env
+
+
+def _start_sim(domain: int, log_path: Path, *ros_args: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "rope_sim.sim", "--ros-args", *ros_args]
+    log = open(log_path, "wb")
+    try:
+        return subprocess.Popen(cmd, env=_env(domain), stdout=log, stderr=subprocess.STDOUT, cwd=str(REPO))
+    finally:
+        log.close()
+
+
+def _stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 15.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+class Probe:
+    """A test-side rclpy node on its own context and domain, spun only inside its waits."""
+
+    def __init__(self, domain: int):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.rclpy = rclpy
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(f"test_probe_{os.getpid()}", context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.msgs = defaultdict(list)
+        self._subs = {}
+        self._clients = {}
+        self._param_clients = {}
+        from geometry_msgs.msg import Twist
+
+        self._cmd = Twist()
+        self._cmd_pub = self.node.create_publisher(Twist, "/cmd_vel", 10)
+        self._holding = False
+        self.node.create_timer(0.05, self._send_cmd)
+
+    # topics
+    def listen(self, topic: str, msg_type, qos=10, key=None):
+        key = key or topic
+        store = self.msgs[key]
+        store.clear()  # the subscription keeps appending to this same list
+        if key not in self._subs:
+            self._subs[key] = self.node.create_subscription(msg_type, topic, store.append, qos)
+        return store
+
+    def hold(self, x=0.0, y=0.0, z=0.0) -> None:
+        """Publish this /cmd_vel at 20 Hz while spinning (a zero one stops the repeats)."""
+        self._cmd.linear.x, self._cmd.linear.y, self._cmd.linear.z = float(x), float(y), float(z)
+        self._holding = (x, y, z) != (0.0, 0.0, 0.0)
+        self._cmd_pub.publish(self._cmd)
+
+    def _send_cmd(self) -> None:
+        if self._holding:
+            self._cmd_pub.publish(self._cmd)
+
+    def publish(self, topic: str, msg) -> None:
+        if topic not in self._clients:
+            self._clients[topic] = self.node.create_publisher(type(msg), topic, 10)
+        self._clients[topic].publish(msg)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    def wait_for(self, cond, timeout: float = WAIT) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if cond():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(cond())
+
+    def _complete(self, future, timeout: float = WAIT):
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        assert future.done(), "no answer in time"
+        return future.result()
+
+    # services
+    def call(self, srv_type, name: str, request=None, timeout: float = WAIT):
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.node.create_client(srv_type, name)
+        assert self.wait_for(client.service_is_ready, timeout), f"service {name} not available"
+        return self._complete(client.call_async(request or srv_type.Request()), timeout)
+
+    def trigger(self, name: str):
+        from std_srvs.srv import Trigger
+
+        return self.call(Trigger, name)
+
+    # parameters (the services `ros2 param` uses)
+    def params(self, node_name: str):
+        from rclpy.parameter_client import AsyncParameterClient
+
+        client = self._param_clients.get(node_name)
+        if client is None:
+            client = self._param_clients[node_name] = AsyncParameterClient(self.node, node_name)
+            assert self.wait_for(client.services_are_ready), f"parameter services of {node_name}"
+        return client
+
+    def get(self, node_name: str, *names: str) -> list:
+        from rclpy.parameter import parameter_value_to_python
+
+        res = self._complete(self.params(node_name).get_parameters(list(names)))
+        return [parameter_value_to_python(v) for v in res.values]
+
+    def set(self, node_name: str, **values):
+        from rclpy.parameter import Parameter
+
+        params = [Parameter(k.replace("__", "."), value=v) for k, v in values.items()]
+        return self._complete(self.params(node_name).set_parameters(params)).results
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+class Sim:
+    def __init__(self, proc, probe: Probe, log_path: Path):
+        self.proc, self.probe, self.log_path = proc, probe, log_path
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+
+def _wait_running(probe: Probe, proc: subprocess.Popen, log_path: Path) -> None:
+    from rosgraph_msgs.msg import Clock
+
+    clock = probe.listen("/clock", Clock)
+    ok = probe.wait_for(lambda: len(clock) > 3 or proc.poll() is not None, 30.0)
+    assert proc.poll() is None, f"sim exited ({proc.returncode}):\n{log_path.read_text(errors='replace')}"
+    assert ok, f"no /clock from the sim:\n{log_path.read_text(errors='replace')}"
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    domain = _next_domain()
+    log_path = tmp_path_factory.mktemp("sim") / "sim.log"
+    proc = _start_sim(domain, log_path, "--params-file", str(CONFIG), "-p", "input.timeout:=1.0")
+    probe = Probe(domain)
+    try:
+        _wait_running(probe, proc, log_path)
+        yield Sim(proc, probe, log_path)
+    finally:
+        probe.close()
+        _stop(proc)
+
+
+def _clock_t(msg) -> float:
+    return msg.clock.sec + msg.clock.nanosec * 1e-9
+
+
+def _reset(sim: Sim) -> None:
+    from nav_msgs.msg import Odometry
+
+    p = sim.probe
+    p.hold()
+    res = p.trigger("/world/reset")
+    assert res.success, res.message
+    odom = p.listen("/avatar/odom", Odometry)
+    assert p.wait_for(lambda: len(odom) > 20)  # settled on the floor at the spawn
+
+
+def _odom_xy(sim: Sim):
+    from nav_msgs.msg import Odometry
+
+    odom = sim.probe.listen("/avatar/odom", Odometry)
+    assert sim.probe.wait_for(lambda: len(odom) > 0)
+    m = odom[-1]
+    return m.pose.pose.position.x, m.pose.pose.position.y
+
+
+@pytest.mark.ros
+def test_parameters_are_declared_from_the_table_and_described(sim):
+    p = sim.probe
+    for node in ("world", "rope"):
+        res = p._complete(p.params(node).list_parameters())
+        names = set(res.result.names)
+        expected = {s.name for s in P.PARAMS if s.node == node}
+        assert expected <= names, expected - names
+        assert not {s.name for s in P.PARAMS if s.node != node} & names  # each row on one node only
+    d = p._complete(p.params("world").describe_parameters(["gravity", "physics.rate"])).descriptors
+    assert d[0].floating_point_range[0].from_value == 0.0 and d[0].floating_point_range[0].to_value == 100.0
+    assert "m/s²" in d[0].description
+    assert d[1].integer_range[0].to_value == 1000 and d[1].integer_range[0].step == 1
+    d = p._complete(p.params("rope").describe_parameters(["rope.type"])).descriptors[0]
+    assert "Rope model" in d.description and "straight" in d.description and not d.read_only
+    # The parameter file loaded: every value is the table's default (input.timeout overridden).
+    world_names = [s.name for s in P.PARAMS if s.node == "world"]
+    got = dict(zip(world_names, p.get("world", *world_names)))
+    assert got.pop("input.timeout") == 1.0
+    assert got == {n: P.SPECS[n].default for n in got}
+
+
+@pytest.mark.ros
+def test_set_parameters_accepts_valid_and_rejects_with_reasons(sim):
+    p = sim.probe
+    (res,) = p.set("world", gravity=5)  # an integer, as `ros2 param set /world gravity 5` sends
+    assert res.successful, res.reason
+    assert p.get("world", "gravity") == [5.0]
+    try:
+        for bad, word in ((150.0, "range"), ("heavy", "type")):
+            (res,) = p.set("world", gravity=bad)
+            assert not res.successful and word in res.reason.lower()
+            assert p.get("world", "gravity") == [5.0]
+        (res,) = p.set("rope", rope__min_length=50.0)  # cross rule: > rope.max_length (12 m)
+        assert not res.successful and "rope.max_length" in res.reason
+        assert p.get("rope", "rope.min_length", "rope.max_length") == [1.0, 12.0]
+        (res,) = p.set("rope", rope__type="wobbly")
+        assert not res.successful and "spring" in res.reason
+        assert p.get("rope", "rope.type") == ["spring"]
+        (res,) = p.set("world", level="no_such_level.tmx")
+        assert not res.successful and "not found" in res.reason
+        assert p.get("world", "level") == ["default.tmx"]
+    finally:
+        (res,) = p.set("world", gravity=9.81)
+        assert res.successful
+
+
+@pytest.mark.ros
+def test_clock_advances_and_map_reaches_a_late_subscriber(sim):
+    from nav_msgs.msg import OccupancyGrid
+    from rosgraph_msgs.msg import Clock
+
+    from rope_sim.adapters.ros.world_node import LATCHED_QOS
+
+    p = sim.probe
+    clock = p.listen("/clock", Clock)
+    assert p.wait_for(lambda: len(clock) >= 30)
+    times = [_clock_t(m) for m in clock]
+    assert times[-1] > times[0] and all(b >= a for a, b in zip(times, times[1:]))
+    # The map was published once at start; this subscription is created long after.
+    grid = p.listen("/map", OccupancyGrid, LATCHED_QOS)
+    assert p.wait_for(lambda: len(grid) > 0)
+    level = load_level(find_level("default"))
+    m = grid[0]
+    assert (m.info.width, m.info.height) == (level.solid.shape[1], level.solid.shape[0])
+    assert m.info.resolution == pytest.approx(level.tile_size)
+    assert m.header.frame_id == "world"
+    assert np.array_equal(np.array(m.data).reshape(level.solid.shape) == 100, level.solid)
+
+
+@pytest.mark.ros
+def test_cmd_vel_right_moves_the_avatar_right_and_reset_returns_it(sim):
+    _reset(sim)
+    p = sim.probe
+    x0, y0 = _odom_xy(sim)
+    assert (x0, y0) == pytest.approx(SPAWN, abs=0.05)
+    p.hold(x=1.0)
+    assert p.wait_for(lambda: _odom_xy(sim)[0] > x0 + 1.0)
+    p.hold()
+    res = p.trigger("/world/reset")
+    assert res.success and "8.000" in res.message
+    assert p.wait_for(lambda: abs(_odom_xy(sim)[0] - SPAWN[0]) < 0.05)
+
+
+@pytest.mark.ros
+def test_fire_up_attaches_under_the_block_and_release(sim):
+    from nav_msgs.msg import Path as PathMsg
+    from std_msgs.msg import Float64, String
+
+    _reset(sim)
+    p = sim.probe
+    path = p.listen("/rope/path", PathMsg)
+    length = p.listen("/rope/length", Float64)
+    events = p.listen("/events", String)
+    p.hold(y=1.0)  # aim up
+    p.spin_for(0.3)
+    res = p.trigger("/rope/fire")
+    p.hold()
+    assert res.success, res.message
+    m = re.fullmatch(r"attached at \(([-\d.]+), ([-\d.]+)\) m, length ([-\d.]+) m", res.message)
+    assert m, res.message
+    x, y, L = map(float, m.groups())
+    assert (x, y) == pytest.approx((8.0, 8.32), abs=0.05)
+    assert L == pytest.approx(7.38, abs=0.1)
+    assert p.wait_for(lambda: path and len(path[-1].poses) >= 2)
+    assert path[-1].header.frame_id == "world"
+    assert path[-1].poses[0].pose.position.y == pytest.approx(8.32, abs=0.05)
+    assert p.wait_for(lambda: length and math.isfinite(length[-1].data))
+    assert p.wait_for(lambda: any(json.loads(e.data)["kind"] == "rope_attached" for e in events))
+    res = p.trigger("/rope/release")
+    assert res.success, res.message
+    res = p.trigger("/rope/release")
+    assert not res.success and res.message == "no rope"
+    assert p.wait_for(lambda: path and path[-1].poses == [] and math.isnan(length[-1].data))
+
+
+@pytest.mark.ros
+def test_fire_rejection_reports_the_reason(sim):
+    _reset(sim)
+    p = sim.probe
+    (ok,) = p.set("rope", rope__max_length=3.0)
+    assert ok.successful
+    try:
+        p.hold(y=1.0)
+        p.spin_for(0.3)
+        res = p.trigger("/rope/fire")
+        p.hold()
+        assert not res.success and res.message.startswith("rejected: too far"), res.message
+    finally:
+        (ok,) = p.set("rope", rope__max_length=12.0)
+        assert ok.successful
+
+
+@pytest.mark.ros
+def test_joy_fire_button_rising_edge_fires(sim):
+    from nav_msgs.msg import Path as PathMsg
+    from sensor_msgs.msg import Joy
+
+    from std_msgs.msg import String
+
+    _reset(sim)
+    p = sim.probe
+    (res,) = p.set("rope", rope__type="rigid")  # applies to the next rope
+    assert res.successful
+    path = p.listen("/rope/path", PathMsg)
+    events = p.listen("/events", String)
+    up = Joy(axes=[0.0, 1.0], buttons=[0, 0, 0])
+    fire = Joy(axes=[0.0, 1.0], buttons=[0, 1, 0])
+    release = Joy(axes=[0.0, 0.0], buttons=[0, 0, 1])
+    for msg in (up, up, fire, fire, up):
+        p.publish("/joy", msg)
+        p.spin_for(0.1)
+    assert p.wait_for(lambda: path and len(path[-1].poses) >= 2)
+    assert path[-1].poses[0].pose.position.y == pytest.approx(8.32, abs=0.05)
+    assert p.wait_for(lambda: any(json.loads(e.data).get("type") == "rigid" for e in events))
+    attached = [json.loads(e.data) for e in events if json.loads(e.data)["kind"] == "rope_attached"]
+    assert len(attached) == 1  # the button held over two messages fired once
+    (res,) = p.set("rope", rope__type="spring")
+    assert res.successful
+    p.publish("/joy", release)
+    assert p.wait_for(lambda: path and path[-1].poses == [])
+    p.publish("/joy", Joy(axes=[0.0, 0.0], buttons=[0, 0, 0]))
+    p.spin_for(0.1)
+
+
+@pytest.mark.ros
+def test_bad_input_is_ignored_with_a_throttled_warning(sim):
+    from geometry_msgs.msg import Twist
+    from sensor_msgs.msg import Joy
+
+    _reset(sim)
+    p = sim.probe
+    bad = Twist()
+    bad.linear.x = float("nan")
+    huge = Twist()
+    huge.linear.x = 1e6
+    for _ in range(20):
+        p.publish("/cmd_vel", bad)
+        p.publish("/cmd_vel", huge)
+        p.publish("/joy", Joy(axes=[0.0], buttons=[]))
+        p.spin_for(0.02)
+    assert p.wait_for(lambda: "ignored /cmd_vel" in sim.log() and "ignored /joy" in sim.log())
+    log = sim.log()
+    assert 1 <= log.count("ignored /cmd_vel") < 10  # throttled, not one line per message
+    assert "joy: 1 axes" in log
+    x, _ = _odom_xy(sim)
+    assert x == pytest.approx(SPAWN[0], abs=0.05)  # nothing moved the avatar
+
+
+@pytest.mark.ros
+def test_pause_step_resume(sim):
+    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import SetBool
+
+    p = sim.probe
+    res = p.trigger("/world/step")
+    assert not res.success and "not paused" in res.message
+    try:
+        res = p.call(SetBool, "/world/pause", SetBool.Request(data=True))
+        assert res.success and "paused" in res.message
+        clock = p.listen("/clock", Clock)
+        p.spin_for(0.3)  # let a message already in flight arrive
+        clock.clear()
+        p.spin_for(0.6)
+        assert clock == []  # paused: no steps, no /clock
+        res = p.trigger("/world/step")
+        assert res.success, res.message
+        assert p.wait_for(lambda: len(clock) >= 1)
+        t1 = _clock_t(clock[-1])
+        res = p.trigger("/world/step")
+        assert p.wait_for(lambda: len(clock) >= 2)
+        assert _clock_t(clock[-1]) - t1 == pytest.approx(DT, abs=1e-6)
+    finally:
+        res = p.call(SetBool, "/world/pause", SetBool.Request(data=False))
+        assert res.success
+    n = len(clock)
+    assert p.wait_for(lambda: len(clock) > n + 10)
+
+
+@pytest.mark.ros
+def test_markers_and_diagnostics(sim):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from visualization_msgs.msg import MarkerArray
+
+    from rope_sim.adapters.ros.world_node import LATCHED_QOS
+
+    p = sim.probe
+    markers = p.listen("/markers", MarkerArray, LATCHED_QOS)
+    diags = p.listen("/diagnostics", DiagnosticArray)
+
+    def namespaces():
+        return {m.ns for a in markers for m in a.markers}
+
+    assert p.wait_for(lambda: {"level", "avatar", "facing", "rope", "aim"} <= namespaces())
+    level = next(m for a in markers for m in a.markers if m.ns == "level")
+    assert level.type == level.CUBE_LIST and len(level.points) == int(load_level(find_level("default")).solid.sum())
+    assert p.wait_for(lambda: len(diags) > 0, 5.0)
+    values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+    for key in ("step_time_mean_ms", "step_time_max_ms", "rtf", "bodies", "rope", "paused"):
+        assert key in values
+    assert int(values["bodies"]) >= 1 and values["paused"] in ("true", "false")
+
+
+@pytest.mark.ros
+def test_level_parameter_reloads_the_level(sim):
+    from std_msgs.msg import String
+
+    p = sim.probe
+    events = p.listen("/events", String)
+    (res,) = p.set("world", level=str(find_level("default")))  # a path works too
+    assert res.successful, res.reason
+    assert p.wait_for(lambda: any(json.loads(e.data)["kind"] == "level_loaded" for e in events))
+    (res,) = p.set("world", level="default.tmx")
+    assert res.successful
+
+
+# --- process lifecycle ----------------------------------------------------------------------------
+
+@pytest.mark.ros
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_stops_cleanly_and_unwritable_record_path_is_reported(sig, ros_domain_id, tmp_path):
+    log_path = tmp_path / "sim.log"
+    proc = _start_sim(ros_domain_id, log_path, "-p", f"record.path:={tmp_path}/missing/dir/x.rrd")
+    probe = Probe(ros_domain_id)
+    try:
+        _wait_running(probe, proc, log_path)
+    finally:
+        probe.close()
+    code = _stop(proc, sig)
+    log = log_path.read_text(errors="replace")
+    assert code in (0, -sig), log
+    assert "Traceback" not in log, log
+    assert "not recording to a file" in log and "does not exist" in log
+
+
+@pytest.mark.ros
+def test_invalid_start_parameter_exits_with_a_message(ros_domain_id, tmp_path):
+    log_path = tmp_path / "sim.log"
+    proc = _start_sim(ros_domain_id, log_path, "-p", "gravity:=500.0")
+    assert proc.wait(timeout=30) == 2
+    log = log_path.read_text(errors="replace")
+    assert "gravity" in log and "maximum" in log and "Traceback" not in log
+
+
+@pytest.mark.ros
+def test_record_path_writes_a_recording_with_the_fire(ros_domain_id, tmp_path):
+    pytest.importorskip("rerun")
+    replay = pytest.importorskip("rope_sim.replay")
+    rrd = tmp_path / "session.rrd"
+    log_path = tmp_path / "sim.log"
+    proc = _start_sim(ros_domain_id, log_path, "-p", f"record.path:={rrd}")
+    probe = Probe(ros_domain_id)
+    try:
+        _wait_running(probe, proc, log_path)
+        probe.hold(y=1.0)
+        probe.spin_for(0.3)
+        res = probe.trigger("/rope/fire")
+        probe.hold()
+        assert res.success, res.message
+        probe.spin_for(0.5)
+    finally:
+        probe.close()
+    assert _stop(proc) in (0, -signal.SIGINT)
+    log = log_path.read_text(errors="replace")
+    assert "Traceback" not in log and f"recording to {rrd}" in log, log
+    rec = replay.read_recording(str(rrd))
+    assert len(rec.steps) > 30
+    actions = [a for step in rec.steps for a in rec.inputs[step].get("actions", [])]
+    assert any(a[0] == "fire" for a in actions), actions
