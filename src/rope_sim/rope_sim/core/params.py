@@ -9,7 +9,8 @@ renders the README table from it.
 ``applies`` says when a change takes effect:
   - ``live``: on the next step, including on the rope that exists now;
   - ``next_rope``: on the next rope fired (structural rope settings);
-  - ``reset``: on the next world reset (respawn).
+  - ``reset``: on the next world reset (respawn);
+  - ``start``: when the sim node starts (recording sinks).
 ``scope`` is ``core`` for parameters of the simulation itself (valid in
 scenarios) and ``ros`` for settings of the ROS nodes only.
 """
@@ -142,10 +143,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("joy.button_release", _I, 2, "index", "Joy button that releases the rope.", scope="ros",
               min=0, max=31),
     ParamSpec("record.path", _S, "", "",
-              "Record the session to this .rrd file ('' = no recording).", applies="reset", scope="ros"),
+              "Record the session to this .rrd file ('' = no recording).", applies="start", scope="ros"),
     ParamSpec("record.live", _S, "", "",
               "Stream to a Rerun viewer: '' (off), 'serve' (gRPC server on 127.0.0.1), or rerun+http://127.0.0.1:PORT/proxy.",
-              applies="reset", scope="ros"),
+              applies="start", scope="ros"),
 )
 
 SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMS}
