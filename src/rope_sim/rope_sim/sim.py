@@ -78,7 +78,7 @@ def _run(args: list[str]) -> int:
         for node in nodes:
             executor.add_node(node)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # a pending signal lands here
-        executor.spin()
+        _spin(executor, world_node.get_logger())
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -96,6 +96,20 @@ def _run(args: list[str]) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _spin(executor, logger) -> None:
+    """Spin until shutdown; a malformed request that makes rclpy raise inside a service (for
+    example a SetParameters value of an unknown type) is logged and dropped, never fatal."""
+    import rclpy
+
+    while rclpy.ok():
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except (ValueError, TypeError) as exc:
+            if not rclpy.ok():
+                return
+            logger.error(f"dropped a malformed request: {exc}", throttle_duration_sec=2.0)
 
 
 if __name__ == "__main__":

@@ -239,6 +239,9 @@ class _Rows:
         self.values.clear()
 
 
+FLUSH_TIMEOUT = 2.0  # s
+
+
 class RerunObserver:
     """Logs a World to a Rerun recording stream (see the module docstring for what and where).
 
@@ -559,5 +562,6 @@ class RerunObserver:
             self.flush_columns()
         except Exception:  # noqa: BLE001 - closing must not fail on a half-broken stream
             pass
-        self.rec.flush()
+        # bounded: a live viewer that went away must not hold up the shutdown
+        self.rec.flush(timeout_sec=FLUSH_TIMEOUT)
         self.rec.disconnect()

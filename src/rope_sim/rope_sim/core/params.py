@@ -169,7 +169,10 @@ def check_value(name: str, value: Any) -> Any:
     if spec.type is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParamError(name, f"expected a number, got {type(value).__name__} {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise ParamError(name, "must be finite, got an integer beyond the float range") from None
         if not math.isfinite(value):
             raise ParamError(name, f"must be finite, got {value}")
     elif spec.type is int:

@@ -67,7 +67,10 @@ class Scenario:
 def _number(path, name, value, lo=None, hi=None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(path, name, f"expected a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise ScenarioError(path, name, "must be finite, got an integer beyond the float range") from None
     if not math.isfinite(value):
         raise ScenarioError(path, name, f"must be finite, got {value}")
     if lo is not None and value < lo:

@@ -32,6 +32,7 @@ from .coupling import apply_correction, is_dynamic, point_inverse_mass
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 _FIELDS_ID = pb.BodyFields.BODY_ID | _FIELDS
 TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
+MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blown up
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 
 
@@ -49,7 +50,8 @@ class BodyMirror:
         self._ids_all: np.ndarray | None = None
         self._want: np.ndarray = np.zeros(0, dtype=np.int64)
         self._index: np.ndarray = np.zeros(0, dtype=np.intp)
-        self.data = np.zeros((0, 4))  # all bodies: px, py, vx, vy
+        self.data = np.zeros((0, 4))  # all bodies: px, py, vx, vy (the write buffer's storage)
+        self._out: pb.Buffer | None = None
 
     def choose(self, bodies: list[pymunk.Body]) -> None:
         self._want = np.array([b.id for b in bodies], dtype=np.int64)
@@ -61,7 +63,14 @@ class BodyMirror:
         buf.clear()
         pb.get_space_bodies(self.space, _FIELDS_ID, buf)
         ids = np.frombuffer(buf.int_buf(), dtype=np.int64)
-        self.data = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4).copy()
+        fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+        if fresh.shape != self.data.shape:
+            # pymunk never frees a Buffer's arrays: bind one write buffer per body count, not per call
+            self.data = fresh.copy()
+            self._out = pb.Buffer()
+            self._out.set_float_buf(self.data.ravel())
+        else:
+            self.data[...] = fresh
         if self._ids_all is None or ids.shape != self._ids_all.shape or not np.array_equal(ids, self._ids_all):
             self._ids_all = ids.copy()
             where = {int(i): k for k, i in enumerate(ids)}
@@ -76,9 +85,7 @@ class BodyMirror:
         self.data[idx, 1] = z.imag
         self.data[idx, 2] = v.real
         self.data[idx, 3] = v.imag
-        out = pb.Buffer()
-        out.set_float_buf(self.data.ravel())
-        pb.set_space_bodies(self.space, _FIELDS, out)
+        pb.set_space_bodies(self.space, _FIELDS, self._out)
 
 
 class ChainRope(Rope):
@@ -208,7 +215,11 @@ class ChainRope(Rope):
         iterations = int(self.ctx.params()["physics.iterations"])
         tol = TOLERANCE * self.spacing
         blocks = self.ctx.blocks
-        xn = x
+        # pymunk moved the positions with the velocities from before this substep's gravity:
+        # predict with the new velocities (symplectic Euler), so gravity enters the projection
+        # now, not one substep late (a rope started at rest on its equilibrium stays there).
+        xp = x + self._pending_gravity(h) * h
+        xn = xp
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
             xn, _, self.passes = chain_solver.project(xn, w, self.rest, alpha_t, lam, iterations, tol)
             if blocks is None:
@@ -217,12 +228,9 @@ class ChainRope(Rope):
             if not touched:
                 break
         v_in0 = v[0]
-        v = v + (xn - x) / h
+        v = v + (xn - xp) / h
         if self.compliant and self._damping > 0.0:
-            # pymunk moves positions before it adds gravity to the velocities, so this step's
-            # g·h is not yet a stretch rate: damp without it, or damping would eat gravity.
-            g = self._pending_gravity(h)
-            v = chain_solver.damp(v - g, xn, w, h * self._damping / self.rest) + g
+            v = chain_solver.damp(v, xn, w, h * self._damping / self.rest)
         self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
         self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
         self.tension = float(lam[-1] / (h * h))
@@ -300,6 +308,8 @@ class ChainRope(Rope):
 
     def fault(self) -> str | None:
         reason = super().fault()
+        if reason is None and self.length > MAX_STRETCH * self.rest_length:
+            reason = f"rope stretched beyond {MAX_STRETCH:g} times its rest length (blow-up)"
         if reason is None and self._v.size and float(np.max(np.abs(self._v))) > 1e3:
             reason = "rope speed above 1000 m/s (energy spike)"
         return reason
