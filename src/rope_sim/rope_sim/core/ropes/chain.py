@@ -30,7 +30,6 @@ from .base import ROPE_FILTER, Anchor, Rope, RopeContext
 from .coupling import apply_correction, is_dynamic, point_inverse_mass
 
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
-_FIELDS_ID = pb.BodyFields.BODY_ID | _FIELDS
 TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
 MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blown up
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
@@ -40,8 +39,9 @@ class BodyMirror:
     """Reads and writes chosen bodies' positions and velocities in one batch call.
 
     Keeps an index of where each chosen body sits in pymunk's native body order;
-    the index is rebuilt only when that order changes (bodies added, removed,
-    put to sleep or woken).
+    the index is rebuilt only when that order changes: the rope added or removed
+    points (choose()), or the space's body count changed (a body woke up or was
+    added). Nothing falls asleep while a rope exists (World._update_sleep).
     """
 
     def __init__(self, space: pymunk.Space):
@@ -61,9 +61,16 @@ class BodyMirror:
         """Positions and velocities of the chosen bodies, as complex arrays x + iy."""
         buf = self._read
         buf.clear()
-        pb.get_space_bodies(self.space, _FIELDS_ID, buf)
-        ids = np.frombuffer(buf.int_buf(), dtype=np.int64)
+        if self._ids_all is None:
+            self._reindex()
+        pb.get_space_bodies(self.space, _FIELDS, buf)
         fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+        if fresh.shape[0] != self._ids_all.shape[0]:
+            # a body was added or woke up elsewhere in the space: the native order changed
+            self._reindex()
+            buf.clear()
+            pb.get_space_bodies(self.space, _FIELDS, buf)
+            fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
         if fresh.shape != self.data.shape:
             # pymunk never frees a Buffer's arrays: bind one write buffer per body count, not per call
             self.data = fresh.copy()
@@ -71,13 +78,20 @@ class BodyMirror:
             self._out.set_float_buf(self.data.ravel())
         else:
             self.data[...] = fresh
-        if self._ids_all is None or ids.shape != self._ids_all.shape or not np.array_equal(ids, self._ids_all):
-            self._ids_all = ids.copy()
-            where = {int(i): k for k, i in enumerate(ids)}
-            # A chosen body missing here is asleep: the caller keeps bodies awake.
-            self._index = np.array([where[int(i)] for i in self._want], dtype=np.intp)
         rows = self.data[self._index]
         return rows[:, 0] + 1j * rows[:, 1], rows[:, 2] + 1j * rows[:, 3]
+
+    def _reindex(self) -> None:
+        """Find the chosen bodies in pymunk's native order (only after the order changed)."""
+        buf = self._read
+        buf.clear()
+        pb.get_space_bodies(self.space, pb.BodyFields.BODY_ID, buf)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.int64).copy()
+        buf.clear()
+        self._ids_all = ids
+        where = {int(i): k for k, i in enumerate(ids)}
+        # A chosen body missing here would be asleep: nothing sleeps while a rope exists.
+        self._index = np.array([where[int(i)] for i in self._want], dtype=np.intp)
 
     def write(self, z: np.ndarray, v: np.ndarray) -> None:
         idx = self._index

@@ -11,9 +11,14 @@ definite: LAPACK ``dptsv`` solves it exactly in O(n).
 With compliance (XPBD, Macklin et al. 2016) the same projection gives springs
 whose stiffness does not depend on the time step or the iteration count, and
 which stay stable at any stiffness: a stiff spring is just a constraint.
-Repeating the projection with the gradients at the current iterate (Newton)
-treats the transverse ("geometric stiffness") direction implicitly as well,
-which keeps long taut chains stable where a single linearisation is not.
+Repeating the projection with the gradients at the current iterate
+(Gauss-Newton) treats the transverse ("geometric stiffness") direction
+implicitly as well, which keeps long taut chains stable where a single
+linearisation is not. Gauss-Newton converges only linearly, and slowly once a
+substep moves the points by a good part of their spacing (long, fine chains:
+200 points needed ~46 passes); so after GAUSS_NEWTON_PASSES unconverged passes
+the projection switches to full Newton on the KKT system, geometric stiffness
+included (a banded solve, quadratic convergence: ~7 passes at 200 points).
 
 Chains use two-sided segments: a segment keeps its length both ways, but the
 joints are free hinges, so the chain as a whole folds instead of pushing (as a
@@ -29,6 +34,9 @@ import numpy as np
 from scipy.linalg import lapack
 
 _dptsv_lapack = lapack.dptsv
+
+
+GAUSS_NEWTON_PASSES = 12  # cheap passes first; full Newton after that many unconverged ones
 
 
 def _dptsv(d: np.ndarray, e: np.ndarray, b: np.ndarray):
@@ -55,8 +63,11 @@ def project(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,
     wa, wb, wm = w[:-1], w[1:], w[1:-1]
     diag0 = wa + wb + alpha_t
     active = np.ones(rest.shape, dtype=bool)
+    z_pred = z
     z = z.copy()
     for passes in range(iterations):
+        if passes == GAUSS_NEWTON_PASSES and not unilateral and len(rest) > 1:
+            return _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations - passes, tol, passes)
         d = z[1:] - z[:-1]
         length = np.maximum(np.abs(d), 1e-12)
         n = d / length
@@ -87,6 +98,111 @@ def project(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,
         z[:-1] += wa * imp
         z[1:] -= wb * imp
     return z, active, iterations
+
+
+class _KKTPattern:
+    """Where the entries of the chain's KKT matrix sit in LAPACK band storage.
+
+    Unknowns, interleaved so the matrix is banded (4 sub- and 4 super-diagonals):
+    x0, y0, λ0, x1, y1, λ1, …, x_n, y_n.
+    """
+
+    KL = KU = 4
+
+    def __init__(self, n: int):
+        i = np.arange(n + 1)
+        a, b = i[:-1], i[1:]
+        lj = 3 * a + 2
+        xi, yi = 3 * i, 3 * i + 1
+        rows = [xi, xi, yi, yi]  # node blocks: xx, xy, yx, yy
+        cols = [xi, yi, xi, yi]
+        for ra, ca in ((3 * a, 3 * b), (3 * a, 3 * b + 1), (3 * a + 1, 3 * b), (3 * a + 1, 3 * b + 1)):
+            rows += [ra, ca]  # node a - node b, both triangles
+            cols += [ca, ra]
+        for rn in (3 * a, 3 * a + 1, 3 * b, 3 * b + 1):
+            rows += [rn, lj]  # node - multiplier, both triangles
+            cols += [lj, rn]
+        rows.append(lj)
+        cols.append(lj)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        self.index = (self.KL + self.KU + rows - cols, cols)
+        self.ab = np.zeros((2 * self.KL + self.KU + 1, 3 * n + 2))
+        self.rhs = np.empty(3 * n + 2)
+
+
+_PATTERNS: dict[int, _KKTPattern] = {}
+
+
+def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes):
+    """Full Newton on  M(x − x*) + Jᵀλ = 0,  C(x) − α̃λ = 0  with the Hessian M + Σλ∇²C.
+
+    For a segment ∇²C is ±(I − n·nᵀ)/l on its two nodes: the geometric stiffness that
+    Gauss-Newton leaves out. Fixed nodes (w = 0) keep an identity row. A step that does
+    not reduce the residual is halved (a simple line search).
+    """
+    n = len(rest)
+    pat = _PATTERNS.get(n)
+    if pat is None:
+        pat = _PATTERNS.setdefault(n, _KKTPattern(n))
+    fixed = w == 0.0
+    free = ~fixed
+    mass = np.where(fixed, 0.0, 1.0 / np.where(fixed, 1.0, w))
+    pair = free[:-1] & free[1:]
+    fa, fb = free[:-1], free[1:]
+
+    def residual(zc, lc):
+        d = zc[1:] - zc[:-1]
+        length = np.maximum(np.abs(d), 1e-12)
+        nv = d / length
+        g = mass * (zc - z_pred)
+        f = nv * lc
+        g[:-1] -= f
+        g[1:] += f
+        g[fixed] = 0.0
+        return d, length, nv, g, length - rest - alpha_t * lc
+
+    d, length, nv, g, rc = residual(z, lam)
+    for k in range(iterations):
+        if np.abs(rc).max() < tol:
+            return z, np.ones(n, dtype=bool), passes + k
+        nx, ny = nv.real, nv.imag
+        kk = lam / length
+        kxx, kxy, kyy = kk * (1 - nx * nx), -kk * nx * ny, kk * (1 - ny * ny)
+        dxx, dxy, dyy = mass.copy(), np.zeros(n + 1), mass.copy()
+        for arr, kv in ((dxx, kxx), (dxy, kxy), (dyy, kyy)):
+            arr[:-1] += kv
+            arr[1:] += kv
+        dxx[fixed], dxy[fixed], dyy[fixed] = 1.0, 0.0, 1.0
+        oxx, oxy, oyy = np.where(pair, -kxx, 0.0), np.where(pair, -kxy, 0.0), np.where(pair, -kyy, 0.0)
+        ax, ay = np.where(fa, -nx, 0.0), np.where(fa, -ny, 0.0)
+        bx, by = np.where(fb, nx, 0.0), np.where(fb, ny, 0.0)
+        ab = pat.ab
+        ab[:] = 0.0
+        ab[pat.index] = np.concatenate((dxx, dxy, dxy, dyy, oxx, oxx, oxy, oxy, oxy, oxy, oyy, oyy,
+                                        ax, ax, ay, ay, bx, bx, by, by, -alpha_t))
+        rhs = pat.rhs
+        rhs[0::3] = -g.real
+        rhs[1::3] = -g.imag
+        rhs[2::3] = -rc
+        _, _, sol, info = _dgbsv(_KKTPattern.KL, _KKTPattern.KU, ab, rhs)
+        if info != 0:
+            break
+        dz = sol[0::3] + 1j * sol[1::3]
+        dl = sol[2::3]
+        before = float(np.abs(rc).max() + np.abs(g).max())
+        step = 1.0
+        for _ in range(4):
+            zc, lc = z + step * dz, lam + step * dl
+            d2, l2, n2, g2, r2 = residual(zc, lc)
+            if np.isfinite(r2).all() and float(np.abs(r2).max() + np.abs(g2).max()) < before:
+                break
+            step *= 0.5
+        z, lam[:] = zc, lc
+        d, length, nv, g, rc = d2, l2, n2, g2, r2
+    return z, np.ones(n, dtype=bool), passes + iterations
+
+
+_dgbsv = lapack.dgbsv
 
 
 def damp(v: np.ndarray, z: np.ndarray, w: np.ndarray, b_h: np.ndarray) -> np.ndarray:

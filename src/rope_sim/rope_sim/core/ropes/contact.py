@@ -28,9 +28,13 @@ class BlockSet:
 
         Returns (z, whether any point moved).
         """
-        lo = z.real.min() - radius, z.imag.min() - radius
-        hi = z.real.max() + radius, z.imag.max() + radius
-        idx = self.near(lo[0], lo[1], hi[0], hi[1])
+        # bounds of the movable points only: the anchor sits on a block's surface, and counting it
+        # would make that block a candidate in every substep
+        zm = z[movable]
+        if zm.size == 0:
+            return z, False
+        xr, yi = zm.real, zm.imag
+        idx = self.near(xr.min() - radius, yi.min() - radius, xr.max() + radius, yi.max() + radius)
         if idx.size == 0:
             return z, False
         x = z.real[:, None]
