@@ -331,3 +331,28 @@ def test_resting_avatar_sleeps_without_rope():
     world.set_input(1, 0)
     world.step()
     assert not world.avatar.body.is_sleeping
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid", "straight"])
+def test_reeling_in_under_a_block_never_pulls_the_avatar_into_it(kind):
+    # a thin slab (y 14.5 .. 15) with the anchor on its underside; reel in far past the point
+    # where the avatar meets the slab: the avatar stops against it, the winch stalls
+    level = box_level(extra=[(14, 29 - 1, 26, 29)], spawn=(10.0, 1.0))
+    slab = [b for b in level.blocks if b.x0 == 7.0][0]
+    world = World(level, {"rope.type": kind, "rope.min_length": 0.1, "rope.reel_speed": 4.0},
+                  avatar_start=(10.0, 8.0))
+    assert world.attach((10.0, slab.y0)).ok
+    world.set_input(0, -1)
+    half = world.avatar.size / 2
+    top = -math.inf
+    for _ in range(300):
+        world.step()
+        top = max(top, world.avatar.body.position.y + half)
+    assert top <= slab.y0 + 0.01
+    # the winch slipped instead of winding up tension: once the button is let go, the rope
+    # holds the avatar at the slab with a tension below the slip limit (20 avatar weights)
+    world.set_input(0, 0)
+    world.step(30)
+    assert world.rope is not None
+    assert world.rope.tension <= 20 * world.avatar.mass * 9.81
+    assert world.rope.rest_length >= math.dist(world.rope.points()[0], world.rope.points()[-1]) - 0.05

@@ -34,6 +34,8 @@ from .ropes.base import CAT_LEVEL, SOLID_MASK, Anchor, RopeContext
 from .ropes.contact import BlockSet
 
 INPUT_LIMIT = 1e3  # |input| above this is garbage, not a stronger press
+WINCH_SLIP_WEIGHTS = 20.0  # the winch slips above this many avatar weights of tension
+STANDARD_GRAVITY = 9.80665
 REEL_RAMP = 0.2  # s for the winch to reach full reel speed, or to stop: no jolt on an elastic rope
 ATTACH_TOLERANCE = 0.05  # m: how far from a solid surface rope_at_start may put an anchor
 
@@ -340,6 +342,13 @@ class World:
         speed = p["rope.reel_speed"]
         lo, hi = p["rope.min_length"], p["rope.max_length"]
         rest = rope.rest_length
+        slip = WINCH_SLIP_WEIGHTS * self.avatar.mass * STANDARD_GRAVITY
+        if rope.tension > slip and rope.length > rest:
+            # a slip clutch: above its limit the winch gives rope instead of winding up tension
+            # (the avatar is wedged against a block, or the rope holds something it cannot move)
+            self._reel_rate = 0.0
+            rope.set_rest_length(min(rope.length, max(hi, rest)))
+            return
         if speed <= 0.0 or (self._move[1] == 0.0 and self._reel_rate == 0.0):
             self._reel_rate = 0.0
             return

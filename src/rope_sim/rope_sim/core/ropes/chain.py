@@ -116,6 +116,9 @@ class ChainRope(Rope):
         self.spacing = rest_length / n
         self.node_mass = float(params["rope.mass"]) / n  # constant linear density while reeling
         self.radius = min(self.radius_factor * self.spacing, self.max_radius)
+        bb = [sh.bb for sh in ctx.avatar.shapes]
+        # less the contact slop pymunk allows, so an avatar resting on the floor is not lifted off it
+        self._avatar_half = (max((b.right - b.left) / 2 for b in bb) if bb else 0.0) - 2.0 * ctx.space.collision_slop
         self.rest = np.full(n, rest_length / n)
         self.method = "xpbd"
         self._stiffness = float(params["rope.stiffness"])
@@ -162,6 +165,8 @@ class ChainRope(Rope):
         # the anchor is on a block and the avatar's box has its own contacts: push out the points only
         self._movable = np.ones(len(self._w), dtype=bool)
         self._movable[0] = self._movable[-1] = False
+        self._avatar_only = np.zeros(len(self._w), dtype=bool)
+        self._avatar_only[-1] = True
 
     # --- state exchange -----------------------------------------------------------
     def _gather(self) -> tuple[np.ndarray, np.ndarray]:
@@ -239,7 +244,10 @@ class ChainRope(Rope):
             if blocks is None:
                 break
             xn, touched = blocks.push_out(xn, self.radius, self._movable)
-            if not touched:
+            # the avatar too: a box that does not rotate, so its centre against blocks grown by
+            # its half size is exact; without this a heavy reel-in pulls it through a thin block
+            xn, touched_avatar = blocks.push_out(xn, self._avatar_half, self._avatar_only)
+            if not (touched or touched_avatar):
                 break
         v_in0 = v[0]
         v = v + (xn - xp) / h
@@ -247,8 +255,15 @@ class ChainRope(Rope):
             v = chain_solver.damp(v, xn, w, h * self._damping / self.rest)
         self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
         self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
-        self.tension = float(lam[-1] / (h * h))
-        self.anchor_tension = float(lam[0] / (h * h))
+        if self.compliant:
+            # T = EA·strain of the end segments, from the final geometry: the multipliers summed
+            # over the contact rounds overstate it when a block pushes the points back
+            ends = np.abs(xn[[1, -1]] - xn[[0, -2]])
+            t = self._stiffness * np.maximum(ends - self.rest[[0, -1]], 0.0) / self.rest[[0, -1]]
+            self.anchor_tension, self.tension = float(t[0]), float(t[1])
+        else:
+            self.tension = float(lam[-1] / (h * h))
+            self.anchor_tension = float(lam[0] / (h * h))
 
     def _pending_gravity(self, h: float) -> np.ndarray:
         gx, gy = self.ctx.space.gravity

@@ -364,7 +364,9 @@ class StraightRope(Rope):
             self._unwrap(after)
             if not last_round:
                 self._project(h, after, lam, damp=False)
-        self.tension = float(lam[0] / (h * h))
+        # Tension from the final geometry (T = EA·strain of the elastic segment): the multiplier
+        # summed over the push-out rounds overstates it when the avatar is wedged against a block.
+        self.tension = float(self._stiffness * max(self.length - self.rest_length, 0.0) / max(self._last_rest, 1e-9))
         self.anchor_force = self.tension
         self._a0 = self._avatar_pos()
 
