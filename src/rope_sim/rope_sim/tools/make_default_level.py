@@ -54,15 +54,21 @@ def grid() -> list[list[bool]]:
     return solid
 
 
-def render_tmx() -> str:
-    """The map as Tiled 1.10 XML with CSV tile data."""
-    rows_top_down = grid()[::-1]  # Tiled stores the top row first
-    csv = ",\n".join(",".join("1" if s else "0" for s in row) for row in rows_top_down)
-    s = SPAWN_PX
+def spawn_xml(s: dict | None = None) -> str:
+    """The spawn object (object id 1): x, y, width, height in Tiled pixels."""
+    s = s or SPAWN_PX
+    return (f'  <object id="1" name="spawn" type="spawn" x="{s["x"]}" y="{s["y"]}" width="{s["width"]}" '
+            f'height="{s["height"]}"/>\n')
+
+
+def tmx_xml(rows_bottom_up, objects: str, next_object_id: int) -> str:
+    """A Tiled 1.10 map in this frame: one CSV tile layer of the grid and one object group."""
+    rows_top_down = rows_bottom_up[::-1]  # Tiled stores the top row first
+    csv = ",\n".join(",".join("1" if cell else "0" for cell in row) for row in rows_top_down)
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <map version="1.10" tiledversion="1.10.2" orientation="orthogonal" renderorder="right-down" \
 width="{COLS}" height="{ROWS}" tilewidth="{TILE_PX}" tileheight="{TILE_PX}" infinite="0" \
-nextlayerid="3" nextobjectid="2">
+nextlayerid="3" nextobjectid="{next_object_id}">
  <properties>
   <property name="pixels_per_meter" type="float" value="{PIXELS_PER_METER:g}"/>
  </properties>
@@ -75,11 +81,14 @@ nextlayerid="3" nextobjectid="2">
 </data>
  </layer>
  <objectgroup id="2" name="objects">
-  <object id="1" name="spawn" type="spawn" x="{s['x']}" y="{s['y']}" width="{s['width']}" \
-height="{s['height']}"/>
- </objectgroup>
+{objects} </objectgroup>
 </map>
 """
+
+
+def render_tmx() -> str:
+    """The map as Tiled 1.10 XML with CSV tile data."""
+    return tmx_xml(grid(), spawn_xml(), 2)
 
 
 def render_png(size: int = TILE_PX) -> bytes:

@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .make_default_level import COLS, PIXELS_PER_METER, ROWS, TILE_IMAGE, TILE_PX, default_levels_dir, render_png
+from .make_default_level import COLS, ROWS, TILE_IMAGE, TILE_PX, default_levels_dir, render_png, spawn_xml, tmx_xml
 
 # Solid rectangles in tiles, (col0, row0, col1, row1) half-open, row 0 = BOTTOM row (0.32 m tiles).
 FEATURES: dict[str, tuple[int, int, int, int]] = {
@@ -80,32 +80,9 @@ def _object_xml(oid: int, obj: dict) -> str:
 
 
 def render_tmx() -> str:
-    """The map as Tiled 1.10 XML with CSV tile data."""
-    rows_top_down = grid()[::-1]  # Tiled stores the top row first
-    csv = ",\n".join(",".join("1" if s else "0" for s in row) for row in rows_top_down)
-    s = SPAWN_PX
-    objects = f'  <object id="1" name="spawn" type="spawn" x="{s["x"]}" y="{s["y"]}" width="{s["width"]}" ' \
-              f'height="{s["height"]}"/>\n'
-    objects += "".join(_object_xml(i + 2, o) for i, o in enumerate(OBJECTS))
-    return f"""<?xml version="1.0" encoding="UTF-8"?>
-<map version="1.10" tiledversion="1.10.2" orientation="orthogonal" renderorder="right-down" \
-width="{COLS}" height="{ROWS}" tilewidth="{TILE_PX}" tileheight="{TILE_PX}" infinite="0" \
-nextlayerid="3" nextobjectid="{len(OBJECTS) + 2}">
- <properties>
-  <property name="pixels_per_meter" type="float" value="{PIXELS_PER_METER:g}"/>
- </properties>
- <tileset firstgid="1" name="black" tilewidth="{TILE_PX}" tileheight="{TILE_PX}" tilecount="1" columns="1">
-  <image source="{TILE_IMAGE}" width="{TILE_PX}" height="{TILE_PX}"/>
- </tileset>
- <layer id="1" name="terrain" width="{COLS}" height="{ROWS}">
-  <data encoding="csv">
-{csv}
-</data>
- </layer>
- <objectgroup id="2" name="objects">
-{objects} </objectgroup>
-</map>
-"""
+    """The playground as Tiled 1.10 XML: the default level's frame plus the object layer."""
+    objects = spawn_xml(SPAWN_PX) + "".join(_object_xml(i + 2, o) for i, o in enumerate(OBJECTS))
+    return tmx_xml(grid(), objects, len(OBJECTS) + 2)
 
 
 def main(argv: list[str] | None = None) -> int:
