@@ -19,6 +19,6 @@ inputs:
   - {t: 4.8, move: [0, -1]}
   - {t: 6.0, move: [1, 0]}
   - {t: 6.8, move: [0, 0]}
-  - {t: 7.6, move: [0, 0], release: true}
+  - {t: 7.15, move: [0, 0], release: true}
   - {t: 9.0, move: [-1, 0]}
   - {t: 10.0, move: [0, 0]}
