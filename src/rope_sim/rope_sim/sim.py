@@ -6,8 +6,9 @@
 The two nodes are composed in one process and share one World (the rope's bodies live in the
 avatar's pymunk space); one SingleThreadedExecutor runs every callback, so the timer, the
 subscriptions, the services and parameter changes never run concurrently. SIGINT / SIGTERM shut
-down cleanly (exit status 0). An invalid parameter value or a level that does not load at start
-is reported on stderr and exits with status 2. See docs/readme/ros.md.
+down cleanly (exit status 0): the sim's own handlers (rclpy's are off) only ask the spin loop to
+stop, so the shutdown runs on the main thread, in order. An invalid parameter value or a level
+that does not load at start is reported on stderr and exits with status 2. See docs/readme/ros.md.
 """
 from __future__ import annotations
 
@@ -43,9 +44,43 @@ def main(argv: list[str] | None = None) -> int:
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
 
 
+class _StopRequest:
+    """Python-level SIGINT/SIGTERM handler: it records the signal and the spin loop ends on it.
+
+    rclpy's own handlers are not installed (``SignalHandlerOptions.NO``). They hand the signal to a
+    native thread of rclpy that triggers every executor's SIGINT guard condition and shuts the
+    context down while the main thread, woken by KeyboardInterrupt, is already tearing down: a
+    signal that arrived during start-up (held pending by the mask and delivered by the unblock just
+    before spinning) let that thread trigger a guard condition that ``executor.shutdown()`` had
+    just destroyed, and the process died with SIGSEGV (about 1 signalled start in 100). A Python
+    handler runs on the main thread between bytecodes, so nothing touches the ROS objects
+    concurrently with the teardown.
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._old: dict[int, object] = {}
+
+    def __call__(self, signum, frame) -> None:
+        self.signum = signum  # no exception: a callback running now finishes, then the loop ends
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+    def install(self) -> None:
+        for signum in _STOP_SIGNALS:
+            self._old[signum] = signal.signal(signum, self)
+
+    def restore(self) -> None:
+        for signum, handler in self._old.items():
+            signal.signal(signum, handler)
+        self._old.clear()
+
+
 def _run(args: list[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     from rope_sim.adapters.ros.rope_node import RopeNode
     from rope_sim.adapters.ros.sim_core import SimCore, resolve_level
@@ -55,8 +90,10 @@ def _run(args: list[str]) -> int:
     nodes = []
     core = None
     executor = None
+    stop = _StopRequest()
     try:
-        rclpy.init(args=args)
+        stop.install()  # still blocked: a signal from now on waits, then only sets the flag
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         try:
             nodes.append(WorldNode())
             nodes.append(RopeNode())
@@ -78,16 +115,17 @@ def _run(args: list[str]) -> int:
         for node in nodes:
             executor.add_node(node)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # a pending signal lands here
-        _spin(executor, world_node.get_logger())
+        _spin(executor, world_node.get_logger(), stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        # A signal shuts the context down at once; a callback running just then fails on its
-        # next publish (RCLError: context is invalid). That is the shutdown, not an error.
+        # Someone else shut the context down (rclpy.shutdown): a callback running just then fails
+        # on its next publish (RCLError: context is invalid). That is the shutdown, not an error.
         if rclpy.ok():
             raise
     finally:
         signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)  # a second Ctrl-C waits too
+        stop.restore()
         if core is not None:
             core.close()  # finishes the recording
         if executor is not None:
@@ -98,12 +136,13 @@ def _run(args: list[str]) -> int:
     return 0
 
 
-def _spin(executor, logger) -> None:
-    """Spin until shutdown; a malformed request that makes rclpy raise inside a service (for
-    example a SetParameters value of an unknown type) is logged and dropped, never fatal."""
+def _spin(executor, logger, stop=None) -> None:
+    """Spin until shutdown or ``stop`` (a signal) is set; a malformed request that makes rclpy
+    raise inside a service (for example a SetParameters value of an unknown type) is logged and
+    dropped, never fatal. A signal is seen within one spin_once timeout (0.1 s) of its arrival."""
     import rclpy
 
-    while rclpy.ok():
+    while rclpy.ok() and not stop:
         try:
             executor.spin_once(timeout_sec=0.1)
         except (ValueError, TypeError) as exc:
