@@ -19,6 +19,10 @@ GROUND_NORMAL_Y = 0.7  # a contact counts as ground when its normal is this clos
 CORNER_RADIUS_FRACTION = 0.08  # rounded corners slide over seams instead of catching
 
 
+def _clamp(value: float, limit: float) -> float:
+    return limit if value > limit else -limit if value < -limit else value
+
+
 @dataclass
 class AvatarState:
     x: float
@@ -70,13 +74,14 @@ class Avatar:
         found = []
 
         def visit(arb: pymunk.Arbiter) -> None:
-            n = arb.normal
+            ny = arb.normal.y
+            first, second = arb.shapes  # (each access builds new wrappers: read once)
             # The normal points from shapes[0] to shapes[1]; make it point from the avatar outwards.
-            if arb.shapes[0] is not self.shape:
-                n = -n
-            if n.y < -GROUND_NORMAL_Y:
-                other = arb.shapes[1] if arb.shapes[0] is self.shape else arb.shapes[0]
-                found.append(other)
+            mine = first is self.shape
+            if not mine:
+                ny = -ny
+            if ny < -GROUND_NORMAL_Y:
+                found.append(second if mine else first)
 
         self.body.each_arbiter(visit)
         self.on_ground = bool(found)
@@ -100,7 +105,7 @@ class Avatar:
         speed = float(params["avatar.move_speed"])
         if self.on_ground:
             target = move_x * speed + self._ground_velocity[0]
-            dv = float(np.clip(target - v.x, -GROUND_ACCEL * h, GROUND_ACCEL * h))
+            dv = _clamp(target - v.x, GROUND_ACCEL * h)
         elif move_x != 0.0:
             accel = float(params["avatar.air_accel"])
             if on_rope:
@@ -111,7 +116,7 @@ class Avatar:
                 if (target > 0 and v.x >= target) or (target < 0 and v.x <= target):
                     dv = 0.0
                 else:
-                    dv = float(np.clip(target - v.x, -accel * h, accel * h))
+                    dv = _clamp(target - v.x, accel * h)
         else:
             dv = 0.0
         if dv != 0.0:  # setting the velocity wakes a sleeping body: only when it changes
