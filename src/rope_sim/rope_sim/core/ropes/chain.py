@@ -134,6 +134,7 @@ class ChainRope(Rope):
             f = i / n
             self._add_node(len(self.bodies), a + f * (b - a), va + f * (vb - va))
         self.mirror = BodyMirror(ctx.space)
+        self._static_anchor = complex(a[0], a[1]) if anchor.is_static else None
         self._rechoose()
         self._x = np.array([complex(*a)] + [complex(*bd.position) for bd in self.bodies] + [complex(*b)])
         self._v = np.zeros_like(self._x)
@@ -171,8 +172,12 @@ class ChainRope(Rope):
     # --- state exchange -----------------------------------------------------------
     def _gather(self) -> tuple[np.ndarray, np.ndarray]:
         x, v = self.mirror.read()
-        a, va = self.anchor.world(), self.anchor.velocity()
-        return np.concatenate(([complex(a[0], a[1])], x)), np.concatenate(([complex(va[0], va[1])], v))
+        if self._static_anchor is not None:  # a point on the level never moves: ask pymunk once
+            za, va = self._static_anchor, 0j
+        else:
+            a, vv = self.anchor.world(), self.anchor.velocity()
+            za, va = complex(a[0], a[1]), complex(vv[0], vv[1])
+        return np.concatenate(([za], x)), np.concatenate(([va], v))
 
     def _scatter(self, x: np.ndarray, v: np.ndarray) -> None:
         self.mirror.write(x[1:], v[1:])
