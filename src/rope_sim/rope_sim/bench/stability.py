@@ -1,8 +1,8 @@
 """Stability: a stress grid of pendulum swings, each cell marked stable / inaccurate / exploded.
 
 Scene of every cell: a rope of 10 m from (20, 25) in scenes.open_box(), a 5 kg avatar released
-from rest at 60 deg; rope.damping and the solver settings at their defaults (60 Hz x 4 substeps
-x 10 iterations) unless the cell varies them. Baselines run the same masses and geometry in
+from rest at 60 deg; rope.damping and the solver settings at their defaults (the parameter table's: 60 Hz x 4
+substeps, at most 30 Newton passes) unless the cell varies them. Baselines run the same masses and geometry in
 their own 60 Hz loop with one step per frame (pymunk: 10 iterations; Box2D: 8 velocity,
 3 position iterations); the rate axis changes their step rate too.
 

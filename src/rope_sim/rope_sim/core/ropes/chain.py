@@ -35,6 +35,23 @@ MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blo
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 
 
+# pymunk 7.4 never frees a Buffer's native arrays, so buffers are made once and reused: one read
+# buffer for every mirror (the sim is single-threaded), one write buffer per body count.
+_READ = pb.Buffer()
+_WRITE: dict[int, tuple[np.ndarray, pb.Buffer]] = {}
+
+
+def _write_buffer(count: int) -> tuple[np.ndarray, pb.Buffer]:
+    """A (count, 4) float array bound to a pymunk Buffer, made once per count."""
+    entry = _WRITE.get(count)
+    if entry is None:
+        data = np.zeros((count, 4))
+        out = pb.Buffer()
+        out.set_float_buf(data.ravel())
+        entry = _WRITE[count] = (data, out)
+    return entry
+
+
 class BodyMirror:
     """Reads and writes chosen bodies' positions and velocities in one batch call.
 
@@ -46,7 +63,7 @@ class BodyMirror:
 
     def __init__(self, space: pymunk.Space):
         self.space = space
-        self._read = pb.Buffer()
+        self._read = _READ
         self._ids_all: np.ndarray | None = None
         self._want: np.ndarray = np.zeros(0, dtype=np.int64)
         self._index: np.ndarray = np.zeros(0, dtype=np.intp)
@@ -72,12 +89,8 @@ class BodyMirror:
             pb.get_space_bodies(self.space, _FIELDS, buf)
             fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
         if fresh.shape != self.data.shape:
-            # pymunk never frees a Buffer's arrays: bind one write buffer per body count, not per call
-            self.data = fresh.copy()
-            self._out = pb.Buffer()
-            self._out.set_float_buf(self.data.ravel())
-        else:
-            self.data[...] = fresh
+            self.data, self._out = _write_buffer(fresh.shape[0])
+        self.data[...] = fresh
         rows = self.data[self._index]
         return rows[:, 0] + 1j * rows[:, 1], rows[:, 2] + 1j * rows[:, 3]
 
