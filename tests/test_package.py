@@ -42,8 +42,14 @@ TEST_DEPENDS = {"ament_flake8", "ament_pep257", "python3-pytest"}
 DATA_PATTERNS = {"config": ["*.yaml"], "levels": ["*.tmx", "*.tsx", "*.png"], "scenarios": ["*.yaml"]}
 
 
+def _module_file(module: str) -> Path:
+    """The source of a module or package (its __init__.py)."""
+    base = PKG / Path(*module.split("."))
+    return base / "__init__.py" if base.is_dir() else base.with_suffix(".py")
+
+
 def _module_missing(module: str) -> bool:
-    return not (PKG / Path(*module.split("."))).with_suffix(".py").is_file()
+    return not _module_file(module).is_file()
 
 
 def _colcon() -> str:
@@ -201,8 +207,6 @@ def test_installed_package_finds_its_share_data_without_sourcing(colcon_ws: Path
     assert Path(result.stdout.split()[-1]) == install / "share" / "rope_sim" / "levels"
 
 
-@pytest.mark.xfail(_module_missing("rope_sim.scenario"), strict=True,
-                   reason="rope_sim/scenario.py is not written yet")
 def test_installed_scenario_executable_prints_usage(colcon_ws: Path):
     exe = colcon_ws / "install" / "rope_sim" / "lib" / "rope_sim" / "scenario"
     result = _sourced(colcon_ws, f"{exe} --help")
@@ -213,9 +217,8 @@ def test_installed_scenario_executable_prints_usage(colcon_ws: Path):
 @pytest.mark.parametrize("exe", sorted(EXECUTABLES))
 def test_entry_point_modules_exist(exe: str):
     module, func = EXECUTABLES[exe].split(":")
-    if _module_missing(module):
-        pytest.xfail(f"{module} is not written yet (console script '{exe}')")
-    tree = ast.parse((PKG / Path(*module.split("."))).with_suffix(".py").read_text())
+    assert not _module_missing(module), f"console script '{exe}' names a missing module {module}"
+    tree = ast.parse(_module_file(module).read_text())
     names = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
     names |= {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets
               if isinstance(t, ast.Name)}
@@ -238,13 +241,9 @@ def test_colcon_symlink_install_links_back_to_the_checkout(tmp_path: Path):
 
 def test_checkout_data_dirs_are_the_repository_folders():
     for kind in ("levels", "config", "scenarios"):
-        if not (REPO / kind).is_dir():
-            continue
         assert paths.repo_or_share_dir(kind) == REPO / kind
 
 
-@pytest.mark.xfail(not (REPO / "levels" / "default.tmx").is_file(), strict=True,
-                   reason="levels/default.tmx is not written yet")
 def test_find_level_finds_the_default_level():
     assert paths.find_level("default.tmx") == (REPO / "levels" / "default.tmx").resolve()
     assert paths.find_level("default") == (REPO / "levels" / "default.tmx").resolve()
