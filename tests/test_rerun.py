@@ -177,7 +177,7 @@ def test_unwritable_path_raises_oserror(tmp_path):
 
 
 def test_live_spec_only_loopback():
-    for bad in ("rerun+http://0.0.0.0:9876/proxy", "rerun+http://10.1.2.3:9876/proxy",
+    for bad in ("rerun+http://0.0.0.0:9876/proxy", "rerun+http://10.1.2.3:9876/proxy",  # never bound: rejected
                 "rerun+http://127.0.0.1:9876/other", "tcp://127.0.0.1:1", "serve:notaport"):
         with pytest.raises(ValueError):
             parse_live_spec(bad)

@@ -229,7 +229,7 @@ def test_record_settings_checks(tmp_path):
     assert "directory" in check_record_path(str(tmp_path))
     assert check_live_spec("serve") is None
     assert check_live_spec("rerun+http://127.0.0.1:9876/proxy") is None
-    assert "127.0.0.1" in check_live_spec("rerun+http://0.0.0.0:9876/proxy")
+    assert "127.0.0.1" in check_live_spec("rerun+http://0.0.0.0:9876/proxy")  # never bound: rejected
     assert check_live_spec("yes") is not None
 
 
