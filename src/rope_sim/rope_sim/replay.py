@@ -24,6 +24,8 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any
 
+from .tools.files import write_json_atomic
+
 __all__ = ["Recorded", "ReplayError", "read_recording", "parse_set", "replay", "main"]
 
 
@@ -357,10 +359,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.json:
         try:
-            tmp = args.json + ".tmp"
-            with open(tmp, "w") as f:
-                json.dump(result, f, indent=1)
-            os.replace(tmp, args.json)
+            write_json_atomic(args.json, result)
         except OSError as e:
             print(f"replay: error: cannot write {args.json}: {e.strerror}", file=sys.stderr)
             return 2

@@ -13,6 +13,7 @@ import os
 import sys
 
 from .core.scenario import ScenarioError, load_scenario, run
+from .tools.files import write_json_atomic
 
 
 def _list_scenarios() -> int:
@@ -54,18 +55,14 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:
         print(f"scenario: error: {e}", file=sys.stderr)
         return 2
-    text = json.dumps(result, indent=1)
     if args.out:
-        tmp = args.out + ".tmp"
         try:
-            with open(tmp, "w") as f:
-                f.write(text)
-            os.replace(tmp, args.out)
+            write_json_atomic(args.out, result)
         except OSError as e:
             print(f"scenario: error: cannot write {args.out}: {e.strerror}", file=sys.stderr)
             return 2
     else:
-        print(text)
+        print(json.dumps(result, indent=1))
     s = result["summary"]
     print(f"scenario: {s['steps']} steps, {s['sim_seconds']:.2f} s simulated in {s['wall_seconds']:.2f} s wall"
           f" ({s['real_time_factor']:.1f}x real time), {len(result['events'])} events", file=sys.stderr)
