@@ -351,10 +351,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"replay: {args.recording} holds {len(rec.recordings)} recordings "
                   f"({', '.join(rec.recordings)}); replaying the first (choose with --recording)", file=sys.stderr)
         result = replay(rec, overrides, args.out, collect_samples=bool(args.json))
-    except ReplayError as e:
-        print(f"replay: error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:
+    except (ReplayError, OSError) as e:
         print(f"replay: error: {e}", file=sys.stderr)
         return 2
     if args.json:

@@ -49,10 +49,7 @@ def main(argv: list[str] | None = None) -> int:
 
             observers.append(RerunObserver.to_file(args.rrd))
         result = run(scn, observers)
-    except ScenarioError as e:
-        print(f"scenario: error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:
+    except (ScenarioError, OSError) as e:
         print(f"scenario: error: {e}", file=sys.stderr)
         return 2
     if args.out:

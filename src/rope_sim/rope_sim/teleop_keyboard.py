@@ -415,14 +415,20 @@ def _make_node_class():
             self._track(client, future, label)
             future.add_done_callback(lambda f: self._on_trigger_done(label, f))
 
-        def _on_trigger_done(self, label: str, future) -> None:
+        def _result(self, label: str, future):
+            """The service response, or None after saying why there is none."""
             if future.cancelled():
-                return
+                return None
             exc = future.exception()
             if exc is not None:
                 self._console.say(f"{label}: call failed: {exc}")
+                return None
+            return future.result()
+
+        def _on_trigger_done(self, label: str, future) -> None:
+            resp = self._result(label, future)
+            if resp is None:
                 return
-            resp = future.result()
             status = "" if resp.success else " (failed)"
             self._console.say(f"{label}{status}: {resp.message}")
 
@@ -443,13 +449,10 @@ def _make_node_class():
             future.add_done_callback(lambda f: self._on_set_done(label, f))
 
         def _on_set_done(self, label: str, future) -> None:
-            if future.cancelled():
+            resp = self._result(label, future)
+            if resp is None:
                 return
-            exc = future.exception()
-            if exc is not None:
-                self._console.say(f"{label}: call failed: {exc}")
-                return
-            results = future.result().results
+            results = resp.results
             if not results:
                 self._console.say(f"{label}: no result from /rope")
             elif results[0].successful:

@@ -108,26 +108,31 @@ def default_levels_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "levels"
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def generator_main(argv, doc: str, name: str, render, module: str) -> int:
+    """The command line of a level generator: write levels/<name> (and the tile image) or --check it."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None,
-                    help="output .tmx path (default: levels/default.tmx in the source tree)")
+                    help=f"output .tmx path (default: levels/{name} in the source tree)")
     ap.add_argument("--check", action="store_true", help="only check the file is up to date")
     args = ap.parse_args(argv)
-    out = args.out or default_levels_dir() / "default.tmx"
-    text = render_tmx()
+    out = args.out or default_levels_dir() / name
+    text = render()
     if args.check:
         current = out.read_text(encoding="utf-8") if out.is_file() else None
         if current != text:
-            print(f"{out} is out of date; run python -m rope_sim.tools.make_default_level", file=sys.stderr)
+            print(f"{out} is out of date; run python -m {module}", file=sys.stderr)
             return 1
         return 0
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text, encoding="utf-8")
-    (out.parent / TILE_IMAGE).write_bytes(render_png())
-    print(f"wrote {out} and {out.parent / TILE_IMAGE}")
+    image = out.parent / TILE_IMAGE  # shared by every generated level
+    image.write_bytes(render_png())
+    print(f"wrote {out} and {image}")
     return 0
 
+
+def main(argv: list[str] | None = None) -> int:
+    return generator_main(argv, __doc__, "default.tmx", render_tmx, "rope_sim.tools.make_default_level")
 
 if __name__ == "__main__":
     sys.exit(main())

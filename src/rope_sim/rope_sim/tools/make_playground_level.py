@@ -11,11 +11,9 @@ tests/test_objects.py checks the committed file matches it.
 """
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from .make_default_level import COLS, ROWS, TILE_IMAGE, TILE_PX, default_levels_dir, render_png, spawn_xml, tmx_xml
+from .make_default_level import COLS, ROWS, TILE_PX, generator_main, spawn_xml, tmx_xml
 
 # Solid rectangles in tiles, (col0, row0, col1, row1) half-open, row 0 = BOTTOM row (0.32 m tiles).
 FEATURES: dict[str, tuple[int, int, int, int]] = {
@@ -86,27 +84,7 @@ def render_tmx() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=None,
-                    help="output .tmx path (default: levels/playground.tmx in the source tree)")
-    ap.add_argument("--check", action="store_true", help="only check the file is up to date")
-    args = ap.parse_args(argv)
-    out = args.out or default_levels_dir() / "playground.tmx"
-    text = render_tmx()
-    if args.check:
-        current = out.read_text(encoding="utf-8") if out.is_file() else None
-        if current != text:
-            print(f"{out} is out of date; run python -m rope_sim.tools.make_playground_level", file=sys.stderr)
-            return 1
-        return 0
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text, encoding="utf-8")
-    image = out.parent / TILE_IMAGE
-    if not image.is_file():  # shared with default.tmx; written by make_default_level
-        image.write_bytes(render_png())
-    print(f"wrote {out}")
-    return 0
-
+    return generator_main(argv, __doc__, "playground.tmx", render_tmx, "rope_sim.tools.make_playground_level")
 
 if __name__ == "__main__":
     sys.exit(main())
