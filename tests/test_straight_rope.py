@@ -154,6 +154,20 @@ def test_fast_swing_does_not_miss_corners(substeps):
     assert worst < 0.005, f"length error {worst:.2%}"
 
 
+def wraps_undone(events) -> bool:
+    """Every wrap in ``events`` is unwound again, innermost first (a stack of points)."""
+    stack = []
+    for e in events:
+        if e["kind"] == "wrap":
+            stack.append(e["point"])
+        elif e["kind"] == "unwrap":
+            if not stack or stack.pop() != e["point"]:
+                return False
+        else:
+            return False
+    return not stack
+
+
 def test_reel_in_and_out_keeps_the_pivots():
     speed = 2.0
     world = release_world(50.0, {"rope.reel_speed": speed})
@@ -175,7 +189,9 @@ def test_reel_in_and_out_keeps_the_pivots():
     world.set_input(0.0, 1.0)  # up: lengthen
     events, worst, crossings = run(world, 40)
     assert r.rest_length > rest1 + 0.5
-    assert [p.anchor.world().tolist() for p in r.pivots] == pivots and not events
+    # the longer rope may touch the peg's next corner on the swing and come off it again (it
+    # does since the swing keeps its energy); the pivot it had stays where it was throughout
+    assert [p.anchor.world().tolist() for p in r.pivots] == pivots and wraps_undone(events)
     assert r.rest_length - r.last_rest == pytest.approx(fixed, abs=1e-9)
     assert r.length <= r.rest_length * 1.005
     assert not crossings

@@ -32,6 +32,7 @@ from .coupling import apply_correction, is_dynamic, point_inverse_mass
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
 MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blown up
+CALM_SUBSTEPS = 30  # converged projections in a row before restore_swing acts
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 
 
@@ -154,6 +155,7 @@ class ChainRope(Rope):
         self._dynamic_anchor = is_dynamic(anchor.body)
         self._anchor_v0 = 0j  # anchor point velocity before space.step (dynamic anchor)
         self.anchor_tension = 0.0
+        self._calm = 0  # substeps since the projection last ran out of passes
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -257,8 +259,20 @@ class ChainRope(Rope):
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
         xp = x + self._pending_gravity(h) * h
         xn = xp
+        start = self._x  # where this substep started
+        first = True
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
             xn, _, self.passes = chain_solver.project(xn, w, self.rest, alpha_t, lam, iterations, tol)
+            if self.passes >= iterations:
+                self._calm = 0
+            elif first:
+                self._calm += 1
+            # Only while the projection keeps converging: turning a chain whose projection falls
+            # short feeds its error into the swing (measured: an energy blow-up at 2 substeps x 10
+            # passes of the stiff spring rope, which without the turn just lost 56 % in 10 s).
+            if first and self._static_anchor is not None and self._calm > CALM_SUBSTEPS:
+                xn = chain_solver.restore_swing(xn, start, v, w, h)
+            first = False
             if blocks is None:
                 break
             xn, touched = blocks.push_out(xn, self.radius, self._movable)

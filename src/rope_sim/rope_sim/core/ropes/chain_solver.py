@@ -46,10 +46,120 @@ def _dptsv(d: np.ndarray, e: np.ndarray, b: np.ndarray):
     return _dptsv_lapack(d, e, b)
 
 
+SHAKE_PASSES = 8  # Newton along the start directions converges quadratically: ~3 passes
+SHAKE_MIN_COS = 0.2  # a segment turned further than ~78 degrees in one substep: closest point
+SHAKE_STALL = 0.25  # a pass that shrinks the residual less than this much ends SHAKE
+
+
 def project(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,
             lam: np.ndarray, iterations: int, tol: float,
-            unilateral: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
-    """Project node positions ``z`` onto the chain's length constraints.
+            unilateral: bool = False, z_start: np.ndarray | None = None,
+            min_cos: float = SHAKE_MIN_COS) -> tuple[np.ndarray, np.ndarray, int]:
+    """Project predicted positions onto the length constraints, along the substep's start directions.
+
+    With ``z_start`` (positions at the start of the substep) the corrections act along the
+    segments' directions there, not at the corrected positions: this is SHAKE (Ryckaert et al.
+    1977), the constrained Verlet step, which is symplectic and second order. The closest-point
+    projection of position-based dynamics (directions at the result) removes a little of the
+    swing's speed every substep: an undamped 6 m pendulum at 240 Hz lost 44 % of its energy in
+    60 s that way, against 0.25 % (no drift, only the half-step velocity's offset) with SHAKE.
+
+    SHAKE's equations need not have an exact solution: a taut, nearly straight chain whose
+    light points may move only along their old segments stalls at ~1e-6 of the spacing
+    (measured; a least-squares solve finds no better). So SHAKE runs while it converges, and
+    the closest-point projection (``project_closest``) finishes from its iterate: a correction
+    that small removes no measurable energy. If a segment turned too far in one substep (its
+    cosine below ``min_cos``) or the solve breaks down, the closest-point projection starts over
+    from ``z``.
+    """
+    if z_start is None or z_start.shape != z.shape:
+        return project_closest(z, w, rest, alpha_t, lam, iterations, tol, unilateral)
+    lam0 = lam.copy()
+    out = _project_shake(z, z_start, w, rest, alpha_t, lam, min(iterations, SHAKE_PASSES), tol, unilateral,
+                         min_cos)
+    if out is None:  # broke down: the closest point from the prediction, with the whole budget
+        lam[:] = lam0
+        return project_closest(z, w, rest, alpha_t, lam, iterations, tol, unilateral)
+    zs, active, passes, converged = out
+    if converged or passes >= iterations:
+        return zs, active, passes
+    # the closest point from SHAKE's iterate: its own multipliers, SHAKE's compliance stretch
+    # taken into the rest lengths (the residual stays length − rest − α̃·(λ_shake + λ))
+    lam_c = np.zeros_like(lam)
+    zc, active, more = project_closest(zs, w, rest + alpha_t * lam, alpha_t, lam_c, iterations - passes, tol,
+                                       unilateral)
+    lam += lam_c
+    return zc, active, passes + more
+
+
+def _project_shake(z, z_start, w, rest, alpha_t, lam, iterations, tol, unilateral, min_cos):
+    """Newton on the multipliers with the corrections along the start directions n0.
+
+    Row k of the Jacobian couples λ_{k-1}, λ_k, λ_{k+1} through the current direction n_k and
+    the fixed n0's: a non-symmetric tridiagonal system (LAPACK ``dgtsv``). Returns
+    (z, active, passes, converged), stopping early once a pass stalls (see ``project``), or
+    None when the start directions do not fit the step or the solve breaks down.
+    """
+    d0 = z_start[1:] - z_start[:-1]
+    n0 = d0 / np.maximum(np.abs(d0), 1e-12)
+    wa, wb, wm = w[:-1], w[1:], w[1:-1]
+    wab = wa + wb
+    z = z.copy()
+    active = np.ones(rest.shape, dtype=bool)
+    last = np.inf
+    for passes in range(iterations + 1):
+        d = z[1:] - z[:-1]
+        length = np.maximum(np.abs(d), 1e-12)
+        n = d / length
+        r = length - rest - alpha_t * lam
+        if unilateral:
+            active = (r > 0.0) | (lam > 0.0)
+            if not active.any():
+                return z, active, passes, True
+            r = np.where(active, r, 0.0)
+        worst = float(np.abs(r).max())
+        if worst < tol:
+            return z, active, passes, True
+        if passes == iterations or worst > SHAKE_STALL * last:
+            return z, active, passes, False
+        last = worst
+        c = (n * n0.conj()).real
+        if c.min() < min_cos:
+            return None
+        diag = wab * c + alpha_t
+        if len(rest) == 1:
+            if diag[0] <= 0.0:
+                return None
+            dlam = r / diag
+        else:
+            sub = -wm * (n[1:] * n0[:-1].conj()).real
+            sup = -wm * (n[:-1] * n0[1:].conj()).real
+            if unilateral:
+                diag = np.where(active, diag, 1.0)
+                sub = np.where(active[1:] & active[:-1], sub, 0.0)
+                sup = np.where(active[:-1] & active[1:], sup, 0.0)
+            _, _, _, dlam, info = _dgtsv(sub, diag, sup, r)
+            if info != 0 or not np.isfinite(dlam).all():
+                return None
+        if unilateral:
+            new = np.maximum(lam + dlam, 0.0)
+            dlam = new - lam
+            lam[:] = new
+        else:
+            lam += dlam
+        imp = n0 * dlam
+        z[:-1] += wa * imp
+        z[1:] -= wb * imp
+    return z, active, iterations, False
+
+
+_dgtsv = lapack.dgtsv
+
+
+def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,
+                    lam: np.ndarray, iterations: int, tol: float,
+                    unilateral: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+    """Project node positions ``z`` onto the chain's length constraints (closest point).
 
     Positions are complex numbers x + iy (n+1,): half the numpy calls of an
     (n, 2) array, which is what costs at these sizes. ``w`` (n+1,) inverse
@@ -242,3 +352,35 @@ def explicit_forces(z: np.ndarray, v: np.ndarray, rest: np.ndarray, k: np.ndarra
     f[:-1] += fs
     f[1:] -= fs
     return f
+
+
+def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, w: np.ndarray, h: float) -> np.ndarray:
+    """Turn the projected chain about its fixed anchor ``z[0]`` to keep the swing's angular momentum.
+
+    The length constraints and the anchor's reaction exert no torque about the anchor, so over a
+    substep the chain's angular momentum about it changes only by what pymunk applied (gravity,
+    contacts, the avatar's control), which is in the velocities ``v_free`` it left. With the
+    substep's start positions ``z_start`` as lever arms that is SHAKE's discrete angular momentum,
+    which the constrained Verlet step conserves exactly: Σ m (z_start − a) × (z − z_start)/h must
+    equal Σ m (z_start − a) × v_free. The closest-point projection misses it by a little every
+    substep (the chord of the swing is shorter than its arc), which over a minute of swinging
+    took 44 % of a 6 m pendulum's energy at 240 Hz. A rigid rotation about the anchor keeps every
+    segment's length, so it restores the swing without undoing the projection. ``w`` (n+1,) inverse
+    masses; node 0 is the anchor (w = 0). Returns the turned positions.
+    """
+    a = z[0]
+    free = w > 0.0
+    m = np.where(free, 1.0 / np.where(free, w, 1.0), 0.0)
+    r0 = (z_start - a).conj() * m
+    # cross(p, q) = Im(conj(p)·q)
+    want = float(np.sum((r0 * v_free).imag))
+    have = float(np.sum((r0 * (z - z_start)).imag)) / h
+    inertia = float(np.sum((r0 * (z - a)).real))  # d(have)/dφ · h
+    if inertia <= 0.0 or not np.isfinite(want - have):
+        return z
+    phi = h * (want - have) / inertia
+    if abs(phi) > 0.1:  # not a small correction: something else (a contact) moved the chain
+        return z
+    turned = a + (z - a) * np.exp(1j * phi)
+    turned[~free] = z[~free]
+    return turned

@@ -70,6 +70,9 @@ _TIE = 1e-9  # corners this close in angle count as one direction: the farthest 
 BOX_TOL = 1e-4  # m: a segment must cross a moving box by more than this to wrap it
 BOX_SHRINK = 2e-3  # m: the segment's start is pulled in by this (an anchor lies on a box's face)
 MAX_BOX_WRAPS = 4  # per substep
+# SHAKE only while the segment turns less than ~2.6 degrees in a substep: its correction is not
+# along the segment, so it moves the avatar sideways by up to L·θ²/2, an area the sweep never saw
+SHAKE_MIN_COS = 0.999
 
 _DIAGONALS = np.array([(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]) / math.sqrt(2.0)
 _SOLID = pymunk.ShapeFilter(mask=SOLID_MASK)
@@ -102,6 +105,7 @@ class StraightRope(Rope):
         av = ctx.avatar.position
         self._a0 = np.array((av.x, av.y))
         self._v_start = None
+        self._start: np.ndarray | None = None  # avatar at the start of the substep, for SHAKE
         # Reeling is spread over the next frame's substeps: a whole frame's change in one
         # substep would kick the avatar radially at (reel speed x substeps) and slacken the rope.
         self._reel_pending = 0.0
@@ -342,6 +346,7 @@ class StraightRope(Rope):
             self._v_start = None
         if self._moving:
             self._follow_bodies(h)
+        last_before = self._last_anchor()
         self._sweep(self._a0.copy(), a1)
         self._unwrap(a1)
         self._wrap_boxes(a1)
@@ -350,6 +355,9 @@ class StraightRope(Rope):
             self._last_rest = max(self._last_rest + d, MIN_LAST)
             self._reel_pending -= d
             self._reel_steps -= 1
+        # SHAKE needs the segment's direction at the start of the substep: not known once the
+        # segment starts at a new pivot (a wrap or unwrap this substep): closest point then
+        self._start = self._a0 if self._last_anchor() is last_before else None
         lam = np.zeros(1)
         self._project(h, a1, lam, damp=True)
         # The projection can pull the avatar into a block it is pressed against (pymunk solved
@@ -429,8 +437,11 @@ class StraightRope(Rope):
         rest = np.array((self._last_rest,))
         alpha_t = rest / self._stiffness / (h * h)
         iterations = int(self.ctx.params()["physics.iterations"])
+        # the correction acts along the segment as it was at the start of the substep (SHAKE)
+        start = None if self._start is None else np.array((z[0], complex(self._start[0], self._start[1])))
         zn, active, self.passes = _project(z, w, rest, alpha_t, lam, iterations,
-                                          1e-7 * rest[0], unilateral=True)
+                                          1e-7 * rest[0], unilateral=True, z_start=start,
+                                          min_cos=SHAKE_MIN_COS)
         v = v + (zn - z) / h
         if damp and self._damping > 0.0 and active.all():  # a slack rope neither pushes nor damps
             v = _damp(v, zn, w, h * self._damping / rest)
