@@ -178,11 +178,12 @@ class ChainRope(Rope):
         self.mirror.choose(self.bodies + [self.ctx.avatar])
         self._w = np.concatenate(([0.0], np.full(len(self.bodies), 1.0 / self.node_mass),
                                   [1.0 / self.ctx.avatar.mass]))
-        # the anchor is on a block and the avatar's box has its own contacts: push out the points only
+        # the anchor is on a block: it does not move out of it
         self._movable = np.ones(len(self._w), dtype=bool)
-        self._movable[0] = self._movable[-1] = False
-        self._avatar_only = np.zeros(len(self._w), dtype=bool)
-        self._avatar_only[-1] = True
+        self._movable[0] = False
+        self._radii = np.full(len(self._w), self.radius)
+        self._radii[-1] = self._avatar_half
+        self._gravity_key = None
 
     # --- state exchange -----------------------------------------------------------
     def _gather(self) -> tuple[np.ndarray, np.ndarray]:
@@ -202,6 +203,10 @@ class ChainRope(Rope):
         w = self._w
         w[-1] = 1.0 / self.ctx.avatar.mass  # avatar.mass is a live parameter
         w[0] = 0.0
+        free = w > 0.0
+        self._m = np.where(free, 1.0 / np.where(free, w, 1.0), 0.0)
+        # restore_swing turns the chain about node 0: only when that is its one fixed point
+        self._turnable = bool(free[1:].all())
         if self._dynamic_anchor:
             if x is None:
                 x = self._x
@@ -262,7 +267,7 @@ class ChainRope(Rope):
         start = self._x  # where this substep started
         first = True
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
-            xn, _, self.passes = chain_solver.project(xn, w, self.rest, alpha_t, lam, iterations, tol)
+            xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol)
             if self.passes >= iterations:
                 self._calm = 0
             elif first:
@@ -270,16 +275,16 @@ class ChainRope(Rope):
             # Only while the projection keeps converging: turning a chain whose projection falls
             # short feeds its error into the swing (measured: an energy blow-up at 2 substeps x 10
             # passes of the stiff spring rope, which without the turn just lost 56 % in 10 s).
-            if first and self._static_anchor is not None and self._calm > CALM_SUBSTEPS:
-                xn = chain_solver.restore_swing(xn, start, v, w, h)
+            if first and self._static_anchor is not None and self._turnable and self._calm > CALM_SUBSTEPS:
+                xn = chain_solver.restore_swing(xn, start, v, self._m, h)
             first = False
             if blocks is None:
                 break
-            xn, touched = blocks.push_out(xn, self.radius, self._movable)
-            # the avatar too: a box that does not rotate, so its centre against blocks grown by
-            # its half size is exact; without this a heavy reel-in pulls it through a thin block
-            xn, touched_avatar = blocks.push_out(xn, self._avatar_half, self._avatar_only)
-            if not (touched or touched_avatar):
+            # the points by their radius, and the avatar too: a box that does not rotate, so its
+            # centre against blocks grown by its half size is exact; without this a heavy reel-in
+            # pulls it through a thin block
+            xn, touched = blocks.push_out(xn, self._radii, self._movable)
+            if not touched:
                 break
         v_in0 = v[0]
         v = v + (xn - xp) / h
@@ -299,8 +304,12 @@ class ChainRope(Rope):
 
     def _pending_gravity(self, h: float) -> np.ndarray:
         gx, gy = self.ctx.space.gravity
+        key = (len(self._w), gx, gy, h, self._dynamic_anchor)
+        if key == self._gravity_key and not self._dynamic_anchor:
+            return self._gravity
         g = np.full(len(self._w), complex(gx, gy) * h)
         g[self._w == 0.0] = 0.0
+        self._gravity_key, self._gravity = key, g
         if self._dynamic_anchor:
             # The anchor's body took gravity and its contacts' and joints' impulses this step
             # (a lever's pin cancels gravity): its pending velocity change is what it measured.
@@ -367,13 +376,25 @@ class ChainRope(Rope):
             elastic = 0.5 * float(np.sum(self._stiffness / self.rest * stretch * stretch))
         return kinetic + potential + elastic
 
+    @property
+    def length(self) -> float:
+        """Length along the points as the last substep left them (the base class asks pymunk)."""
+        return float(np.abs(np.diff(self._x)).sum())
+
     def fault(self) -> str | None:
-        reason = super().fault()
-        if reason is None and self.length > MAX_STRETCH * self.rest_length:
-            reason = f"rope stretched beyond {MAX_STRETCH:g} times its rest length (blow-up)"
-        if reason is None and self._v.size and float(np.max(np.abs(self._v))) > 1e3:
-            reason = "rope speed above 1000 m/s (energy spike)"
-        return reason
+        # Rope.fault's checks on the arrays this rope keeps anyway: every frame, so it stays cheap
+        x = self._x
+        if not np.isfinite(x).all() or not np.isfinite(self._v).all():
+            return "non-finite rope state"
+        x0, y0, x1, y1 = self.ctx.bounds
+        re, im = x.real, x.imag
+        if re.min() < x0 or re.max() > x1 or im.min() < y0 or im.max() > y1:
+            return "rope left the level"
+        if self.length > MAX_STRETCH * self.rest_length:
+            return f"rope stretched beyond {MAX_STRETCH:g} times its rest length (blow-up)"
+        if self._v.size and float(np.abs(self._v).max()) > 1e3:
+            return "rope speed above 1000 m/s (energy spike)"
+        return None
 
     @property
     def body_count(self) -> int:

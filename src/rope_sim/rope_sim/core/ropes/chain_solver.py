@@ -30,6 +30,8 @@ straight rope is one-sided: a slack straight rope must not push.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import lapack
 
@@ -37,6 +39,7 @@ _dptsv_lapack = lapack.dptsv
 
 
 GAUSS_NEWTON_PASSES = 12  # cheap passes first; full Newton after that many unconverged ones
+GAUSS_NEWTON_SLOW = 0.5  # a pass that shrinks the residual less than this (x): full Newton now
 
 
 def _dptsv(d: np.ndarray, e: np.ndarray, b: np.ndarray):
@@ -169,7 +172,14 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     ``iterations`` Newton passes or once every segment's residual is below
     ``tol`` (metres). ``unilateral`` segments act only while stretched or
     carrying tension. Returns (z, active mask, passes used).
+
+    No warm start from the previous substep's multipliers: applied along this substep's
+    directions they move a light point at a kink by w·λ·(kink angle), centimetres to metres
+    (w·λ = 1.3 m for a 1 g point at 75 N), and the iteration then finds a folded chain
+    (measured: the default scene's rope tore out to its maximum length within 20 frames).
     """
+    if not unilateral and len(rest) > 1:
+        return _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol)
     wa, wb, wm = w[:-1], w[1:], w[1:-1]
     diag0 = wa + wb + alpha_t
     active = np.ones(rest.shape, dtype=bool)
@@ -192,9 +202,8 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
             r = np.where(active, r, 0.0)
             diag = np.where(active, diag0, 1.0)
             off = np.where(active[:-1] & active[1:], off, 0.0)
-        if np.abs(r).max() < tol:
+        if abs(r).max() < tol:
             return z, active, passes
-        info, dlam = 0, None
         _, _, dlam, info = _dptsv(diag, off, r)
         if info != 0:  # not positive definite: cannot happen with w > 0 somewhere; be safe
             dlam = r / diag
@@ -208,6 +217,43 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
         z[:-1] += wa * imp
         z[1:] -= wb * imp
     return z, active, iterations
+
+
+def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
+    """``project_closest`` for a two-sided chain: the same passes with fewer numpy calls.
+
+    (This loop is most of a substep's cost: every call saved is ~0.5 µs a pass.)
+    """
+    wa, wb = w[:-1], w[1:]
+    neg_wm = -w[1:-1]
+    diag = wa + wb + alpha_t
+    compliant = bool(alpha_t.any())
+    target = rest + alpha_t * lam if compliant else rest  # length each segment should have
+    z_pred = z
+    z = z.copy()
+    last = math.inf
+    for passes in range(iterations):
+        d = z[1:] - z[:-1]
+        length = np.abs(d)
+        r = length - target
+        worst = abs(r).max()
+        if worst < tol:
+            return z, np.ones(rest.shape, dtype=bool), passes
+        if passes == GAUSS_NEWTON_PASSES or (passes >= 2 and worst > GAUSS_NEWTON_SLOW * last):
+            return _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations - passes, tol, passes)
+        last = worst
+        n = d / np.maximum(length, 1e-12)
+        off = (n[:-1] * n[1:].conj()).real * neg_wm
+        _, _, dlam, info = _dptsv_lapack(diag, off, r)
+        if info != 0:  # not positive definite: cannot happen with w > 0 somewhere; be safe
+            dlam = r / diag
+        lam += dlam
+        if compliant:
+            target = target + alpha_t * dlam
+        imp = n * dlam
+        z[:-1] += wa * imp
+        z[1:] -= wb * imp
+    return z, np.ones(rest.shape, dtype=bool), iterations
 
 
 class _KKTPattern:
@@ -256,9 +302,13 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes):
         pat = _PATTERNS.setdefault(n, _KKTPattern(n))
     fixed = w == 0.0
     free = ~fixed
+    any_fixed = bool(fixed.any())
     mass = np.where(fixed, 0.0, 1.0 / np.where(fixed, 1.0, w))
-    pair = free[:-1] & free[1:]
-    fa, fb = free[:-1], free[1:]
+    # the masks as factors: one multiply per array instead of a where
+    neg_pair = -(free[:-1] & free[1:]).astype(float)
+    neg_fa, fb = -free[:-1].astype(float), free[1:].astype(float)
+    neg_alpha = -alpha_t
+    identity = np.array([[1.0], [0.0], [1.0]])  # a fixed node's xx, xy, yy
 
     def residual(zc, lc):
         d = zc[1:] - zc[:-1]
@@ -268,28 +318,44 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes):
         f = nv * lc
         g[:-1] -= f
         g[1:] += f
-        g[fixed] = 0.0
-        return d, length, nv, g, length - rest - alpha_t * lc
+        if any_fixed:
+            g[fixed] = 0.0
+        r = length - rest - alpha_t * lc
+        return length, nv, g, r, float(abs(r).max() + abs(g).max())
 
-    d, length, nv, g, rc = residual(z, lam)
+    length, nv, g, rc, size = residual(z, lam)
+    blocks = np.empty((3, n + 1))
+    geo = np.empty((3, n))
+    off = np.empty((3, n))
+    nab = np.empty((4, n))
     for k in range(iterations):
-        if np.abs(rc).max() < tol:
+        if abs(rc).max() < tol:
             return z, np.ones(n, dtype=bool), passes + k
         nx, ny = nv.real, nv.imag
         kk = lam / length
-        kxx, kxy, kyy = kk * (1 - nx * nx), -kk * nx * ny, kk * (1 - ny * ny)
-        dxx, dxy, dyy = mass.copy(), np.zeros(n + 1), mass.copy()
-        for arr, kv in ((dxx, kxx), (dxy, kxy), (dyy, kyy)):
-            arr[:-1] += kv
-            arr[1:] += kv
-        dxx[fixed], dxy[fixed], dyy[fixed] = 1.0, 0.0, 1.0
-        oxx, oxy, oyy = np.where(pair, -kxx, 0.0), np.where(pair, -kxy, 0.0), np.where(pair, -kyy, 0.0)
-        ax, ay = np.where(fa, -nx, 0.0), np.where(fa, -ny, 0.0)
-        bx, by = np.where(fb, nx, 0.0), np.where(fb, ny, 0.0)
+        # λ/l (I − n nᵀ) per segment: xx = λ/l·ny², xy = −λ/l·nx·ny, yy = λ/l·nx²
+        kny = kk * ny
+        np.multiply(kny, ny, out=geo[0])
+        np.multiply(kny, nx, out=geo[1])
+        np.negative(geo[1], out=geo[1])
+        np.multiply(kk * nx, nx, out=geo[2])
+        blocks[:, :-1] = geo
+        blocks[:, -1] = 0.0
+        blocks[:, 1:] += geo
+        blocks[0] += mass
+        blocks[2] += mass
+        if any_fixed:
+            blocks[:, fixed] = identity
+        np.multiply(geo, neg_pair, out=off)
+        np.multiply(nx, neg_fa, out=nab[0])
+        np.multiply(ny, neg_fa, out=nab[1])
+        np.multiply(nx, fb, out=nab[2])
+        np.multiply(ny, fb, out=nab[3])
         ab = pat.ab
         ab[:] = 0.0
-        ab[pat.index] = np.concatenate((dxx, dxy, dxy, dyy, oxx, oxx, oxy, oxy, oxy, oxy, oyy, oyy,
-                                        ax, ax, ay, ay, bx, bx, by, by, -alpha_t))
+        ab[pat.index] = np.concatenate((blocks[0], blocks[1], blocks[1], blocks[2], off[0], off[0], off[1], off[1],
+                                        off[1], off[1], off[2], off[2], nab[0], nab[0], nab[1], nab[1], nab[2],
+                                        nab[2], nab[3], nab[3], neg_alpha))
         rhs = pat.rhs
         rhs[0::3] = -g.real
         rhs[1::3] = -g.imag
@@ -299,16 +365,15 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes):
             break
         dz = sol[0::3] + 1j * sol[1::3]
         dl = sol[2::3]
-        before = float(np.abs(rc).max() + np.abs(g).max())
         step = 1.0
         for _ in range(4):
             zc, lc = z + step * dz, lam + step * dl
-            d2, l2, n2, g2, r2 = residual(zc, lc)
-            if np.isfinite(r2).all() and float(np.abs(r2).max() + np.abs(g2).max()) < before:
+            trial = residual(zc, lc)
+            if trial[4] < size:  # (NaN compares false: a non-finite trial is halved too)
                 break
             step *= 0.5
         z, lam[:] = zc, lc
-        d, length, nv, g, rc = d2, l2, n2, g2, r2
+        length, nv, g, rc, size = trial
     return z, np.ones(n, dtype=bool), passes + iterations
 
 
@@ -354,7 +419,7 @@ def explicit_forces(z: np.ndarray, v: np.ndarray, rest: np.ndarray, k: np.ndarra
     return f
 
 
-def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, w: np.ndarray, h: float) -> np.ndarray:
+def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, m: np.ndarray, h: float) -> np.ndarray:
     """Turn the projected chain about its fixed anchor ``z[0]`` to keep the swing's angular momentum.
 
     The length constraints and the anchor's reaction exert no torque about the anchor, so over a
@@ -365,22 +430,19 @@ def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, w: np.
     equal Σ m (z_start − a) × v_free. The closest-point projection misses it by a little every
     substep (the chord of the swing is shorter than its arc), which over a minute of swinging
     took 44 % of a 6 m pendulum's energy at 240 Hz. A rigid rotation about the anchor keeps every
-    segment's length, so it restores the swing without undoing the projection. ``w`` (n+1,) inverse
-    masses; node 0 is the anchor (w = 0). Returns the turned positions.
+    segment's length, so it restores the swing without undoing the projection. ``m`` (n+1,) masses,
+    0 where fixed; node 0 is the anchor. Returns the turned positions.
     """
     a = z[0]
-    free = w > 0.0
-    m = np.where(free, 1.0 / np.where(free, w, 1.0), 0.0)
     r0 = (z_start - a).conj() * m
-    # cross(p, q) = Im(conj(p)·q)
-    want = float(np.sum((r0 * v_free).imag))
-    have = float(np.sum((r0 * (z - z_start)).imag)) / h
-    inertia = float(np.sum((r0 * (z - a)).real))  # d(have)/dφ · h
-    if inertia <= 0.0 or not np.isfinite(want - have):
+    # cross(p, q) = Im(conj(p)·q): the angular momentum missing, and its change per radian
+    missing = float((r0 * (v_free - (z - z_start) / h)).imag.sum())
+    inertia = float((r0 * (z - a)).real.sum())
+    if inertia <= 0.0 or not math.isfinite(missing):
         return z
-    phi = h * (want - have) / inertia
+    phi = h * missing / inertia
     if abs(phi) > 0.1:  # not a small correction: something else (a contact) moved the chain
         return z
-    turned = a + (z - a) * np.exp(1j * phi)
-    turned[~free] = z[~free]
+    turned = a + (z - a) * complex(math.cos(phi), math.sin(phi))
+    turned[0] = a
     return turned

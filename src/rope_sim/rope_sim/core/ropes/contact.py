@@ -23,10 +23,10 @@ class BlockSet:
         """Indices of the blocks overlapping a box (the rope's bounds)."""
         return np.flatnonzero((self.x0 < hi_x) & (self.x1 > lo_x) & (self.y0 < hi_y) & (self.y1 > lo_y))
 
-    def push_out(self, z: np.ndarray, radius: float, movable: np.ndarray) -> tuple[np.ndarray, bool]:
+    def push_out(self, z: np.ndarray, radius, movable: np.ndarray) -> tuple[np.ndarray, bool]:
         """Move every movable point (complex z) out of every block, by the shortest way.
 
-        Returns (z, whether any point moved).
+        ``radius``: one for all points or one per point. Returns (z, whether any point moved).
         """
         # bounds of the movable points only: the anchor sits on a block's surface, and counting it
         # would make that block a candidate in every substep
@@ -34,13 +34,16 @@ class BlockSet:
         if zm.size == 0:
             return z, False
         xr, yi = zm.real, zm.imag
-        idx = self.near(xr.min() - radius, yi.min() - radius, xr.max() + radius, yi.max() + radius)
+        rad = np.asarray(radius, dtype=float)
+        big = float(rad.max())
+        idx = self.near(xr.min() - big, yi.min() - big, xr.max() + big, yi.max() + big)
         if idx.size == 0:
             return z, False
         x = z.real[:, None]
         y = z.imag[:, None]
-        x0, y0 = self.x0[idx] - radius, self.y0[idx] - radius
-        x1, y1 = self.x1[idx] + radius, self.y1[idx] + radius
+        r = rad[:, None] if rad.ndim else rad
+        x0, y0 = self.x0[idx] - r, self.y0[idx] - r
+        x1, y1 = self.x1[idx] + r, self.y1[idx] + r
         inside = (x > x0) & (x < x1) & (y > y0) & (y < y1) & movable[:, None]
         if not inside.any():
             return z, False
