@@ -39,7 +39,6 @@ _dptsv_lapack = lapack.dptsv
 
 
 GAUSS_NEWTON_PASSES = 12  # cheap passes first; full Newton after that many unconverged ones
-GAUSS_NEWTON_SLOW = 0.5  # a pass that shrinks the residual less than this (x): full Newton now
 
 
 def _dptsv(d: np.ndarray, e: np.ndarray, b: np.ndarray):
@@ -231,7 +230,6 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
     target = rest + alpha_t * lam if compliant else rest  # length each segment should have
     z_pred = z
     z = z.copy()
-    last = math.inf
     for passes in range(iterations):
         d = z[1:] - z[:-1]
         length = np.abs(d)
@@ -239,9 +237,9 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
         worst = abs(r).max()
         if worst < tol:
             return z, np.ones(rest.shape, dtype=bool), passes
-        if passes == GAUSS_NEWTON_PASSES or (passes >= 2 and worst > GAUSS_NEWTON_SLOW * last):
+        # (switching as soon as a pass converges slowly measured 8 % slower at 4 substeps)
+        if passes == GAUSS_NEWTON_PASSES:
             return _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations - passes, tol, passes)
-        last = worst
         n = d / np.maximum(length, 1e-12)
         off = (n[:-1] * n[1:].conj()).real * neg_wm
         _, _, dlam, info = _dptsv_lapack(diag, off, r)
