@@ -149,3 +149,85 @@ def test_release_and_refire_leave_nothing_behind(kind):
         world.release()
         world.set_input(0, 0)
         assert world.counts() == baseline
+
+
+# --- the swing keeps its energy (SHAKE for the straight rope, restore_swing for the chains) -----
+def swing_energy(kind, seconds):
+    world = scenes.pendulum(kind, params={"rope.damping": 0.0})
+    scale = 5.0 * G * 6.0 * (1.0 - math.cos(math.radians(60.0)))
+    e0 = world.energy()
+    worst = 0.0
+    for _ in range(int(seconds * world.params["physics.rate"])):
+        world.step()
+        worst = max(worst, abs(world.energy() - e0) / scale)
+    assert world.rope is not None
+    return worst
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid", "straight"])
+def test_an_undamped_swing_keeps_its_energy(kind):
+    # The closest-point projection of position-based dynamics lost 9-10 % of this swing's energy
+    # in 10 s at the defaults (44 % in 60 s); bounded, without drift, it stays within 0.35 %.
+    assert swing_energy(kind, 10.0) < 0.01
+
+
+def test_restore_swing_turns_the_chain_without_changing_a_length():
+    from rope_sim.core.ropes.chain_solver import restore_swing
+
+    rng = np.random.default_rng(3)
+    n = 12
+    start = 20 + 25j + np.concatenate(([0], np.cumsum(0.5 * np.exp(1j * (-1.2 + 0.1 * rng.standard_normal(n))))))
+    z = (start - start[0]) * np.exp(0.01j) + start[0]  # the substep turned the chain by 0.01 rad
+    m = np.concatenate(([0.0], np.full(n - 1, 0.01), [5.0]))
+    h = 1 / 240
+    v_free = (start - start[0]) * 1j * 0.012 / h  # what pymunk left: 0.012 rad of turn
+    turned = restore_swing(z, start, v_free, m, h)
+    assert np.abs(np.diff(turned)) == pytest.approx(np.abs(np.diff(z)), abs=1e-12)  # lengths kept
+    assert turned[0] == z[0]  # the anchor stays
+
+    def momentum(zz):  # SHAKE's discrete angular momentum about the anchor
+        return float(np.sum(m * ((start - start[0]).conj() * (zz - start)).imag)) / h
+
+    want = float(np.sum(m * ((start - start[0]).conj() * v_free).imag))
+    assert momentum(turned) == pytest.approx(want, rel=1e-6)
+    assert abs(momentum(z) - want) > 0.1 * abs(want)  # it did have something to restore
+
+
+def test_shake_projection_keeps_the_tangential_step():
+    # One segment, a fixed anchor: SHAKE moves the mass only along the segment's start direction,
+    # so the step across it is kept exactly (the closest point shortens it: the swing's loss)
+    from rope_sim.core.ropes.chain_solver import project
+
+    start = np.array([0j, 6.0 * np.exp(-0.5j)])
+    radial = start[1] / abs(start[1])
+    pred = start.copy()
+    pred[1] += 0.05 * 1j * radial  # a tangential step: the prediction left the circle
+    w = np.array([0.0, 0.2])
+    lam = np.zeros(1)
+    z, _, _ = project(pred, w, np.array([6.0]), np.zeros(1), lam, 30, 1e-12, unilateral=True, z_start=start)
+    assert abs(z[1]) == pytest.approx(6.0, abs=1e-10)
+    step = (z[1] - start[1]) / radial
+    assert step.imag == pytest.approx(0.05, abs=1e-12)  # tangential part unchanged
+    closest = pred[1] / abs(pred[1]) * 6.0
+    assert ((closest - start[1]) / radial).imag < 0.05 - 1e-6  # what the closest point does
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+def test_a_chain_started_on_its_catenary_stays_on_it(kind):
+    # Gauss-Newton passes each push along their own iterate's directions, so a converged pass is
+    # not quite the closest point: a chain hung between two points crept 1.1e-4 m (7.6e-5 of the
+    # sag) off its equilibrium before the near-static re-aim; now it stays within ~1e-6 of it.
+    from rope_sim.bench import accuracy as A
+
+    sim = A.build("catenary", kind, "ours", (60, 4, 30))
+    n = len(sim.world.rope.rest)
+    ref = A.discrete_catenary(A.ANCHOR, complex(*A.CATENARY_END), sim.world.rope.rest, A.MR / n,
+                              2e4 if kind == "spring" else math.inf)
+    chord = A.ANCHOR + (complex(*A.CATENARY_END) - A.ANCHOR) * np.linspace(0, 1, n + 1)
+    sag = float(np.max(np.abs(ref - chord)))
+    worst = 0.0
+    for _ in range(120):
+        sim.step()
+        p = sim.points()
+        worst = max(worst, float(np.max(np.abs(p - ref))) / sag)
+    assert worst < 1e-5

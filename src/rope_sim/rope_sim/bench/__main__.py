@@ -63,16 +63,26 @@ def checks(results: dict, quick: bool) -> list[dict]:
             for c in acc["comparisons"]:
                 if not c["seed_faithful"]:
                     continue
-                v = c["err_ratio"]
-                met = bool(math.isfinite(v) and c["err_ratio_max"] <= GOAL_ERROR_RATIO)
-                note = c["note"]
-                if not math.isfinite(v):
-                    # no overlap in cost: say who wins at its own best
-                    met = None
+                # "at equal cost": at every point of our front, against the baseline's best run
+                # that cost no more (R.budget_ratios); unjudged where it has no run that cheap
+                v = c["budget_ratio"]
+                met = bool(c["budget_points"] and c["budget_ratio_max"] <= GOAL_ERROR_RATIO) \
+                    if c["budget_points"] else None
+                parts = []
+                if c["budget_points"]:
+                    parts.append(f"worst {R.fmt(c['budget_ratio_max'])} over {c['budget_points']} of our settings"
+                                 + (f" ({c['budget_exploded']} against exploded baseline runs)"
+                                    if c["budget_exploded"] else ""))
+                else:
+                    parts.append("no baseline run as cheap as any of ours")
+                if math.isfinite(c["err_ratio"]):
+                    parts.append(f"interpolated fronts: {R.fmt(c['err_ratio'])} [{R.fmt(c['err_ratio_min'])}, "
+                                 f"{R.fmt(c['err_ratio_max'])}]")
+                if c["note"]:
+                    parts.append(c["note"])
                 out.append({"check": f">=10x lower error than {c['baseline']} at equal cost: {c['case']}, "
                                      f"{c['model']}", "value": v, "limit": GOAL_ERROR_RATIO, "met": met,
-                            "note": (f"ratio range [{R.fmt(c['err_ratio_min'])}, {R.fmt(c['err_ratio_max'])}]; "
-                                     if math.isfinite(v) else "") + note})
+                            "note": "; ".join(parts)})
     if "hooke" in results:
         h = results["hooke"]
         out.append({"check": "spring rope static stretch vs Hooke (hanging, defaults, settled 10 s)",

@@ -57,24 +57,26 @@ def default_settings() -> tuple:
 
 
 DEFAULT_SETTINGS = default_settings()
-OURS = [(60, 1, 10), (60, 2, 10), (60, 4, 10), (60, 8, 10), (60, 16, 10), (60, 4, 1), (60, 4, 2),
+OURS = [(60, 1, 10), (60, 2, 10), (60, 2, 30), (60, 4, 10), (60, 8, 10), (60, 16, 10), (60, 4, 1), (60, 4, 2),
         (60, 4, 4), (60, 8, 2), (30, 4, 10), (120, 4, 10), (240, 4, 10), (120, 1, 10), (240, 2, 10)]
 if DEFAULT_SETTINGS not in OURS:
     OURS.insert(0, DEFAULT_SETTINGS)
 OURS_QUICK = list(dict.fromkeys([DEFAULT_SETTINGS, (60, 8, 10)]))
 EXPLICIT = [(60, 4, 10), (60, 64, 10), (240, 64, 10), (1000, 8, 10), (1000, 16, 10), (1000, 64, 10)]
-PYMUNK = [(60, 1, 10), (60, 1, 30), (60, 1, 100), (60, 4, 10), (60, 16, 10), (240, 4, 10), (240, 16, 10)]
+PYMUNK = [(60, 1, 10), (60, 1, 30), (60, 1, 100), (60, 4, 10), (60, 16, 10), (240, 4, 10), (240, 16, 10),
+          (240, 64, 10), (1000, 16, 10)]
 SPRINGS = [(60, 1, 10), (60, 4, 10), (60, 16, 10), (60, 64, 10), (240, 64, 10), (1000, 16, 10),
            (1000, 64, 10)]
-BOX2D = [(60, 1, 8), (60, 1, 30), (60, 4, 8), (60, 16, 8), (240, 4, 8), (240, 16, 8)]
+BOX2D = [(60, 1, 8), (60, 1, 30), (60, 4, 8), (60, 16, 8), (240, 4, 8), (240, 16, 8), (240, 64, 8)]
 QUICK_BASE = [(60, 1, 10), (60, 16, 10)]
 
 SWEEPS = {"ours": OURS, "explicit": EXPLICIT, "pymunk-pin": PYMUNK, "pymunk-spring": SPRINGS,
           "box2d": BOX2D, "box2d-soft": BOX2D, "seed-straight": SPRINGS}
 # the 60 s energy runs use shorter sweeps
-ENERGY_SWEEPS = {"ours": list(dict.fromkeys([(60, 1, 10), DEFAULT_SETTINGS, (60, 16, 10), (240, 4, 10)])),
+ENERGY_SWEEPS = {"ours": list(dict.fromkeys([(60, 1, 10), (60, 2, 30), DEFAULT_SETTINGS, (60, 16, 10),
+                                              (240, 4, 10)])),
                  "explicit": [(60, 4, 10), (1000, 8, 10)],
-                 "pymunk-pin": [(60, 1, 10), (60, 4, 10), (240, 16, 10)],
+                 "pymunk-pin": [(60, 1, 10), (60, 4, 10), (240, 16, 10), (240, 64, 10)],
                  "pymunk-spring": [(60, 1, 10), (60, 16, 10), (1000, 16, 10)],
                  "box2d": [(60, 1, 8), (60, 4, 8), (240, 16, 8)],
                  "box2d-soft": [(60, 1, 8), (60, 4, 8), (240, 16, 8)],
@@ -454,7 +456,9 @@ def compare(rows: list[dict]) -> list[dict]:
             best = min(ours, key=lambda r: (r["error"], r["cost"])) if ours else None
             for eng in dict.fromkeys(r["engine"] for r in sel if r["engine"] != "ours"):
                 base = [r for r in sel if r["engine"] == eng]
-                cmp = R.compare_fronts((oc, oe), ([r["cost"] for r in base], [r["error"] for r in base]))
+                bpts = ([r["cost"] for r in base], [r["error"] for r in base])
+                cmp = R.compare_fronts((oc, oe), bpts)
+                cmp.update(R.budget_ratios((oc, oe), bpts))
                 bbest = min(base, key=lambda r: (r["error"], r["cost"]))
                 out.append({"case": case, "model": model, "baseline": eng,
                             "seed_faithful": eng == B.SEED_FAITHFUL.get(model),
@@ -522,17 +526,18 @@ def markdown(rows: list[dict], comparisons: list[dict]) -> str:
                             ["case", "model", "engine", "best error", "at (rate × substeps × iterations)",
                              "cost (s/s)", "ours at defaults ({}×{}×{})".format(*DEFAULT_SETTINGS), "finite runs"]))
     lines += ["", "### Accuracy: our front vs each baseline's", "",
-              "err ratio = our error / baseline error at equal cost (geometric mean over the overlapping "
-              "cost range, [min, max]); cost ratio = our cost / baseline cost at equal error. < 1 is in "
-              "our favour.", ""]
+              "budget ratio = our error / the baseline's best error among its runs that cost no more, "
+              "at each point of our front (geometric mean [min, max]; 0 = every such baseline run blew up; "
+              "the goal's measure); err ratio = the same from the interpolated fronts over the overlapping "
+              "cost range; cost ratio = our cost / baseline cost at equal error. < 1 is in our favour.", ""]
     crow = []
     for c in comparisons:
-        crow.append({**c, "err": _ratio_text(c, "err_ratio"), "costr": _ratio_text(c, "cost_ratio"),
-                     "seed": "seed" if c["seed_faithful"] else ""})
+        crow.append({**c, "budget": _ratio_text(c, "budget_ratio"), "err": _ratio_text(c, "err_ratio"),
+                     "costr": _ratio_text(c, "cost_ratio"), "seed": "seed" if c["seed_faithful"] else ""})
     lines.append(R.md_table(crow, ["case", "model", "baseline", "seed", "ours_best_error", "base_best_error",
-                                   "err", "costr", "note"],
-                            ["case", "model", "baseline", "", "our best", "baseline best", "err ratio @ cost",
-                             "cost ratio @ error", "note"]))
+                                   "budget", "err", "costr", "note"],
+                            ["case", "model", "baseline", "", "our best", "baseline best",
+                             "budget ratio @ ≤ cost", "err ratio @ cost", "cost ratio @ error", "note"]))
     return "\n".join(lines)
 
 

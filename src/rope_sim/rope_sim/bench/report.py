@@ -137,6 +137,42 @@ def _interp_loglog(x, xs, ys):
     return float(np.exp(np.interp(np.log(x), np.log(xs), np.log(ys))))
 
 
+def budget_ratios(ours: tuple, base: tuple) -> dict:
+    """Our error / the baseline's best error within the same budget, at each point of our front.
+
+    For each of our Pareto-front runs (cost c, error e): the baseline's best error over all its
+    runs that cost at most c -- a run that blew up counts as an unbounded error, and a baseline
+    whose every run was cheaper than c is credited with its best one (generous to it: it is
+    not asked to turn the extra budget into accuracy). Undefined where the baseline has no run
+    that cheap. Unlike ``compare_fronts`` this needs no overlap of the stable cost ranges, so a
+    baseline that explodes at our cost is compared too (ratio 0). Returns the geometric mean,
+    min and max of the defined ratios, their count, and how many were against exploded runs.
+    """
+    oc, oe = _front_xy(*ours)
+    bc = np.asarray(base[0], dtype=float)
+    be = np.asarray(base[1], dtype=float)
+    be = np.where(np.isfinite(be), be, np.inf)
+    ratios, exploded = [], 0
+    for c, e in zip(oc, oe):
+        within = bc <= c
+        if not within.any():
+            continue
+        best = float(be[within].min())
+        if best == math.inf:
+            ratios.append(0.0)
+            exploded += 1
+        elif best > 0:
+            ratios.append(e / best)
+    out = {"budget_ratio": math.nan, "budget_ratio_min": math.nan, "budget_ratio_max": math.nan,
+           "budget_points": len(ratios), "budget_exploded": exploded}
+    if ratios:
+        r = np.array(ratios)
+        pos = r[r > 0]  # (the geometric mean of the finite comparisons; 0 if all exploded)
+        out.update(budget_ratio=float(np.exp(np.mean(np.log(pos)))) if len(pos) else 0.0,
+                   budget_ratio_min=float(r.min()), budget_ratio_max=float(r.max()))
+    return out
+
+
 def compare_fronts(ours: tuple, base: tuple, samples: int = 25) -> dict:
     """Our error / theirs at equal cost, our cost / theirs at equal error, on the overlaps.
 

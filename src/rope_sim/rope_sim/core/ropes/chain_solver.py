@@ -20,6 +20,12 @@ substep moves the points by a good part of their spacing (long, fine chains:
 the projection switches to full Newton on the KKT system, geometric stiffness
 included (a banded solve, quadratic convergence: ~7 passes at 200 points).
 
+Swing energy: the closest-point projection loses a little of the swing every substep; the
+straight rope's segment is projected along its start direction instead (SHAKE, ``project`` with
+``z_start``) and a chain is turned about its anchor afterwards to keep its angular momentum
+(``restore_swing``). A near-static Gauss-Newton result is re-aimed once onto the true closest
+point (``_gauss_newton``). The README's rope section has the reasons and the measurements.
+
 Chains use two-sided segments: a segment keeps its length both ways, but the
 joints are free hinges, so the chain as a whole folds instead of pushing (as a
 real chain does). Keeping every segment in the system keeps the Newton
@@ -39,6 +45,10 @@ _dptsv_lapack = lapack.dptsv
 
 
 GAUSS_NEWTON_PASSES = 12  # cheap passes first; full Newton after that many unconverged ones
+# A near-static chain (converged in this many passes) is re-aimed once so it rests on its true
+# equilibrium (catenary deviation 1.1e-4 -> 1.2e-6 m at the defaults); re-aiming busier
+# substeps restarts their passes and cost 30 % in the default scene for no visible gain
+REAIM_MAX_PASSES = 1
 
 
 def _dptsv(d: np.ndarray, e: np.ndarray, b: np.ndarray):
@@ -230,13 +240,29 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
     target = rest + alpha_t * lam if compliant else rest  # length each segment should have
     z_pred = z
     z = z.copy()
+    reaims = 1
     for passes in range(iterations):
         d = z[1:] - z[:-1]
         length = np.abs(d)
         r = length - target
         worst = abs(r).max()
         if worst < tol:
-            return z, np.ones(rest.shape, dtype=bool), passes
+            if not reaims or passes > REAIM_MAX_PASSES:
+                return z, np.ones(rest.shape, dtype=bool), passes
+            # Converged in length, but each pass pushed along its own iterate's directions, so
+            # z is not quite the closest point. Re-aim: the whole multiplier from the prediction
+            # along the final directions (the closest point's condition), then project again.
+            reaims -= 1
+            n = d / np.maximum(length, 1e-12)
+            imp = n * lam
+            z = z_pred.copy()
+            z[:-1] += wa * imp
+            z[1:] -= wb * imp
+            d = z[1:] - z[:-1]
+            length = np.abs(d)
+            r = length - target
+            if abs(r).max() < tol:
+                return z, np.ones(rest.shape, dtype=bool), passes
         # (switching as soon as a pass converges slowly measured 8 % slower at 4 substeps)
         if passes == GAUSS_NEWTON_PASSES:
             return _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations - passes, tol, passes)
@@ -433,12 +459,19 @@ def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, m: np.
     """
     a = z[0]
     r0 = (z_start - a).conj() * m
-    # cross(p, q) = Im(conj(p)·q): the angular momentum missing, and its change per radian
-    missing = float((r0 * (v_free - (z - z_start) / h)).imag.sum())
-    inertia = float((r0 * (z - a)).real.sum())
-    if inertia <= 0.0 or not math.isfinite(missing):
+    # cross(p, q) = Im(conj(p)·q). Turned by φ the momentum is Im(A·e^{iφ})/h with A = Σ r0·(z − a)
+    # (the r0·(z_start − a) terms are real), so the angle that gives the wanted W is exact:
+    # |A|·sin(arg A + φ) = h·W.
+    want = float((r0 * v_free).imag.sum())
+    A = complex((r0 * (z - a)).sum())
+    s = h * want / abs(A) if abs(A) > 0.0 else math.inf
+    if not abs(s) <= 1.0:
         return z
-    phi = h * missing / inertia
+    alpha = math.atan2(A.imag, A.real)
+    base = math.asin(s)
+    # of the two solutions α + φ = asin(s) or π − asin(s), the smaller turn
+    phi = min(((base - alpha + math.pi) % (2 * math.pi) - math.pi,
+               (math.pi - base - alpha + math.pi) % (2 * math.pi) - math.pi), key=abs)
     if abs(phi) > 0.1:  # not a small correction: something else (a contact) moved the chain
         return z
     turned = a + (z - a) * complex(math.cos(phi), math.sin(phi))
