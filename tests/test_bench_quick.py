@@ -56,6 +56,22 @@ def test_pareto_front_and_comparison():
     assert not math.isfinite(apart["err_ratio"]) and "do not overlap" in apart["note"]
 
 
+def test_budget_ratio_counts_exploded_runs_and_credits_cheap_baselines():
+    ours = ([0.01, 0.1], [1e-3, 1e-5])
+    # a baseline that blows up at our costs and is finite only far above them: ratio 0 where
+    # it was run (0.05 s/s), nothing judged at 0.01 s/s (no run that cheap)
+    r = report.budget_ratios(ours, ([0.05, 3.0], [math.inf, 1e-6]))
+    assert r["budget_points"] == 1 and r["budget_exploded"] == 1 and r["budget_ratio_max"] == 0.0
+    # a cheaper baseline is credited with its best run at every one of our costs
+    r = report.budget_ratios(ours, ([0.001, 0.002], [1e-2, 1e-4]))
+    assert r["budget_points"] == 2
+    assert r["budget_ratio_min"] == pytest.approx(1e-5 / 1e-4)
+    assert r["budget_ratio_max"] == pytest.approx(1e-3 / 1e-4)
+    # no baseline run as cheap as any of ours: nothing to judge
+    r = report.budget_ratios(ours, ([0.5], [1e-9]))
+    assert r["budget_points"] == 0 and math.isnan(r["budget_ratio"])
+
+
 # --- the quick run ------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_quick_run_writes_results_and_holds_the_invariants(tmp_path, capsys):
