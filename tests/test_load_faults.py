@@ -31,11 +31,11 @@ import socket
 import subprocess
 import sys
 import time
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_probe import Probe as BaseProbe
 
 REPO = Path(__file__).resolve().parents[1]
 PKG_DIR = REPO / "src" / "rope_sim"
@@ -91,71 +91,15 @@ def clock_s(msg) -> float:
     return msg.clock.sec + msg.clock.nanosec * 1e-9
 
 
-class Probe:
-    """A test-side rclpy node on its own context and domain, spun only inside its waits."""
+class Probe(BaseProbe):
+    """The shared probe, plus the raw parameter services (any ParameterValue, a wrong type too)
+    and the diagnostics."""
+
+    spin_step = 0.02
 
     def __init__(self, domain: int):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
+        super().__init__(domain, "reliability_probe")
 
-        self.rclpy = rclpy
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"reliability_probe_{os.getpid()}", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.msgs = defaultdict(list)
-        self._subs, self._pubs, self._clients = {}, {}, {}
-
-    def listen(self, topic: str, msg_type, qos=10) -> list:
-        store = self.msgs[topic]
-        store.clear()  # the subscription keeps appending to this same list
-        if topic not in self._subs:
-            self._subs[topic] = self.node.create_subscription(msg_type, topic, store.append, qos)
-        return store
-
-    def publisher(self, topic: str, msg_type, qos=10):
-        if topic not in self._pubs:
-            self._pubs[topic] = self.node.create_publisher(msg_type, topic, qos)
-        return self._pubs[topic]
-
-    def publish(self, topic: str, msg) -> None:
-        self.publisher(topic, type(msg)).publish(msg)
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
-
-    def wait_for(self, cond, timeout: float = WAIT) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if cond():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return bool(cond())
-
-    def client(self, srv_type, name: str):
-        c = self._clients.get(name)
-        if c is None:
-            c = self._clients[name] = self.node.create_client(srv_type, name)
-        assert self.wait_for(c.service_is_ready), f"service {name} not available"
-        return c
-
-    def call(self, srv_type, name: str, request=None, timeout: float = WAIT):
-        future = self.client(srv_type, name).call_async(request or srv_type.Request())
-        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-        assert future.done(), f"no answer from {name} in time"
-        return future.result()
-
-    def trigger(self, name: str):
-        from std_srvs.srv import Trigger
-
-        return self.call(Trigger, name)
-
-    # parameters through the raw services, so any ParameterValue (also a wrong type) can be sent
     def set_raw(self, node: str, param_msgs: list) -> list:
         from rcl_interfaces.srv import SetParameters
 
@@ -175,11 +119,6 @@ class Probe:
         diags = self.listen("/diagnostics", DiagnosticArray)
         assert self.wait_for(lambda: len(diags) > 0, timeout), "no /diagnostics"
         return {kv.key: kv.value for kv in diags[-1].status[0].values}
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.ctx)
 
 
 def wait_running(probe: Probe, proc: subprocess.Popen, log_path: Path, n: int = 3) -> None:

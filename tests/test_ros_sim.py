@@ -17,11 +17,11 @@ import signal
 import subprocess
 import sys
 import time
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_probe import Probe as BaseProbe
 
 from rope_sim.adapters.ros import params_bridge as PB
 from rope_sim.adapters.ros.sim_core import (MAX_CATCHUP_STEPS, InputWatchdog, SimCore, check_live_spec,
@@ -274,40 +274,18 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 15.0) -> i
     return proc.returncode
 
 
-class Probe:
-    """A test-side rclpy node on its own context and domain, spun only inside its waits."""
+class Probe(BaseProbe):
+    """The shared probe, plus a repeating /cmd_vel and the parameter client ``ros2 param`` uses."""
 
     def __init__(self, domain: int):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
-
-        self.rclpy = rclpy
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"test_probe_{os.getpid()}", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.msgs = defaultdict(list)
-        self._subs = {}
-        self._clients = {}
-        self._param_clients = {}
+        super().__init__(domain, "test_probe")
         from geometry_msgs.msg import Twist
 
+        self._param_clients = {}
         self._cmd = Twist()
         self._cmd_pub = self.node.create_publisher(Twist, "/cmd_vel", 10)
         self._holding = False
         self.node.create_timer(0.05, self._send_cmd)
-
-    # topics
-    def listen(self, topic: str, msg_type, qos=10, key=None):
-        key = key or topic
-        store = self.msgs[key]
-        store.clear()  # the subscription keeps appending to this same list
-        if key not in self._subs:
-            self._subs[key] = self.node.create_subscription(msg_type, topic, store.append, qos)
-        return store
 
     def hold(self, x=0.0, y=0.0, z=0.0) -> None:
         """Publish this /cmd_vel at 20 Hz while spinning (a zero one stops the repeats)."""
@@ -318,42 +296,6 @@ class Probe:
     def _send_cmd(self) -> None:
         if self._holding:
             self._cmd_pub.publish(self._cmd)
-
-    def publish(self, topic: str, msg) -> None:
-        if topic not in self._clients:
-            self._clients[topic] = self.node.create_publisher(type(msg), topic, 10)
-        self._clients[topic].publish(msg)
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
-
-    def wait_for(self, cond, timeout: float = WAIT) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if cond():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return bool(cond())
-
-    def _complete(self, future, timeout: float = WAIT):
-        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-        assert future.done(), "no answer in time"
-        return future.result()
-
-    # services
-    def call(self, srv_type, name: str, request=None, timeout: float = WAIT):
-        client = self._clients.get(name)
-        if client is None:
-            client = self._clients[name] = self.node.create_client(srv_type, name)
-        assert self.wait_for(client.service_is_ready, timeout), f"service {name} not available"
-        return self._complete(client.call_async(request or srv_type.Request()), timeout)
-
-    def trigger(self, name: str):
-        from std_srvs.srv import Trigger
-
-        return self.call(Trigger, name)
 
     # parameters (the services `ros2 param` uses)
     def params(self, node_name: str):
@@ -368,19 +310,14 @@ class Probe:
     def get(self, node_name: str, *names: str) -> list:
         from rclpy.parameter import parameter_value_to_python
 
-        res = self._complete(self.params(node_name).get_parameters(list(names)))
+        res = self.complete(self.params(node_name).get_parameters(list(names)))
         return [parameter_value_to_python(v) for v in res.values]
 
     def set(self, node_name: str, **values):
         from rclpy.parameter import Parameter
 
         params = [Parameter(k.replace("__", "."), value=v) for k, v in values.items()]
-        return self._complete(self.params(node_name).set_parameters(params)).results
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.ctx)
+        return self.complete(self.params(node_name).set_parameters(params)).results
 
 
 class Sim:
@@ -442,16 +379,16 @@ def _odom_xy(sim: Sim):
 def test_parameters_are_declared_from_the_table_and_described(sim):
     p = sim.probe
     for node in ("world", "rope"):
-        res = p._complete(p.params(node).list_parameters())
+        res = p.complete(p.params(node).list_parameters())
         names = set(res.result.names)
         expected = {s.name for s in P.PARAMS if s.node == node}
         assert expected <= names, expected - names
         assert not {s.name for s in P.PARAMS if s.node != node} & names  # each row on one node only
-    d = p._complete(p.params("world").describe_parameters(["gravity", "physics.rate"])).descriptors
+    d = p.complete(p.params("world").describe_parameters(["gravity", "physics.rate"])).descriptors
     assert d[0].floating_point_range[0].from_value == 0.0 and d[0].floating_point_range[0].to_value == 100.0
     assert "m/s²" in d[0].description
     assert d[1].integer_range[0].to_value == 1000 and d[1].integer_range[0].step == 1
-    d = p._complete(p.params("rope").describe_parameters(["rope.type"])).descriptors[0]
+    d = p.complete(p.params("rope").describe_parameters(["rope.type"])).descriptors[0]
     assert "Rope model" in d.description and "straight" in d.description and not d.read_only
     # The parameter file loaded: every value is the table's default (input.timeout overridden).
     world_names = [s.name for s in P.PARAMS if s.node == "world"]
