@@ -241,6 +241,9 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
     z_pred = z
     z = z.copy()
     reaims = 1
+    # A small pass budget is shared: at most half of it goes to Gauss-Newton, so the quadratic
+    # full Newton gets the rest (2 substeps x 10 passes left a rigid rope stretched by 1.9 %)
+    switch = min(GAUSS_NEWTON_PASSES, max(2, iterations // 2))
     for passes in range(iterations):
         d = z[1:] - z[:-1]
         length = np.abs(d)
@@ -264,7 +267,7 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
             if abs(r).max() < tol:
                 return z, np.ones(rest.shape, dtype=bool), passes
         # (switching as soon as a pass converges slowly measured 8 % slower at 4 substeps)
-        if passes == GAUSS_NEWTON_PASSES:
+        if passes == switch:
             return _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations - passes, tol, passes)
         n = d / np.maximum(length, 1e-12)
         off = (n[:-1] * n[1:].conj()).real * neg_wm
