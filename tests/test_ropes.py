@@ -231,3 +231,11 @@ def test_a_chain_started_on_its_catenary_stays_on_it(kind):
         p = sim.points()
         worst = max(worst, float(np.max(np.abs(p - ref))) / sag)
     assert worst < 1e-5
+
+
+def test_a_small_pass_budget_still_converges():
+    # With 10 passes at 2 substeps per frame, Gauss-Newton alone left the rigid rope stretched by
+    # 1.9 % (its linear convergence needs more); half the budget now goes to full Newton.
+    world, xs, stretch = swing("rigid", seconds=4.0, params={"physics.substeps": 2, "physics.iterations": 10})
+    assert world.rope is not None and not world.pop_events()
+    assert stretch.max() < 1e-4
