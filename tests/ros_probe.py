@@ -1,16 +1,62 @@
-"""The test side of the DDS tests: an rclpy node on its own context and domain.
+"""The test side of the DDS tests: the sim as a subprocess, and an rclpy probe node.
 
-Shared by tests/test_ros_sim.py and tests/test_load_faults.py, which add what each needs
-(cmd_vel repeats and the parameter client there; raw parameter services and diagnostics here).
-The node is spun only inside its waits, on a SingleThreadedExecutor.
+Shared by tests/test_ros_sim.py and tests/test_load_faults.py (and, through the latter,
+tests/test_fuzz.py), which add what each needs to ``Probe`` (cmd_vel repeats and the parameter
+client there; raw parameter services and diagnostics here). Every process runs on loopback
+(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on its own ROS_DOMAIN_ID. The probe is spun only
+inside its waits, on a SingleThreadedExecutor.
 """
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
 import time
 from collections import defaultdict
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PKG_DIR = REPO / "src" / "rope_sim"
 
 WAIT = 20.0  # s: bounds every wait (only how long a failure takes; nothing asserts on it)
+
+
+def next_domain() -> int:
+    """A ROS_DOMAIN_ID from conftest's per-run sequence (module-scoped fixtures need their own)."""
+    gen = getattr(sys.modules.get("conftest"), "_domains", None)
+    if gen is not None:
+        return next(gen)
+    return 1 + (os.getpid() * 7 + int(time.time())) % 101
+
+
+def sim_env(domain: int) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys([str(PKG_DIR)] + [
+        p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    return env
+
+
+def start_sim(domain: int, log_path: Path, *ros_args: str) -> subprocess.Popen:
+    """``python -m rope_sim.sim --ros-args ...`` with stdout and stderr into ``log_path``."""
+    cmd = [sys.executable, "-m", "rope_sim.sim"] + (["--ros-args", *ros_args] if ros_args else [])
+    with open(log_path, "wb") as log:
+        return subprocess.Popen(cmd, env=sim_env(domain), stdout=log, stderr=subprocess.STDOUT, cwd=str(REPO))
+
+
+def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 15.0):
+    """Signal the process and wait; returns its exit status (None if it had to be killed)."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            return None
+    return proc.returncode
 
 
 class Probe:

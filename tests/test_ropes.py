@@ -166,8 +166,8 @@ def swing_energy(kind, seconds):
 
 @pytest.mark.parametrize("kind", ["spring", "rigid", "straight"])
 def test_an_undamped_swing_keeps_its_energy(kind):
-    # The closest-point projection of position-based dynamics lost 9-10 % of this swing's energy
-    # in 10 s at the defaults (44 % in 60 s); bounded, without drift, it stays within 0.35 %.
+    # The chains' closest-point projection without the swing restoration lost 10 % of this swing's
+    # energy in 10 s at the defaults (44 % in 60 s, every model); now 0.25-0.34 %, without drift.
     assert swing_energy(kind, 10.0) < 0.01
 
 

@@ -11,16 +11,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_probe import REPO, next_domain, start_sim, stop
 from ros_probe import Probe as BaseProbe
 
 from rope_sim.adapters.ros import params_bridge as PB
@@ -30,8 +28,6 @@ from rope_sim.core import params as P
 from rope_sim.core.level import Level, load_level
 from rope_sim.paths import find_level
 
-REPO = Path(__file__).resolve().parents[1]
-PKG_DIR = REPO / "src" / "rope_sim"
 CONFIG = REPO / "config" / "rope_sim.yaml"
 SPAWN = (8.0, 0.94)
 DT = 1.0 / 60.0
@@ -237,41 +233,6 @@ def test_record_settings_checks(tmp_path):
 # Over DDS: the sim as a subprocess
 # =================================================================================================
 
-def _next_domain() -> int:
-    conftest = sys.modules.get("conftest")
-    gen = getattr(conftest, "_domains", None)
-    if gen is not None:
-        return next(gen)
-    return 1 + (os.getpid() * 7 + int(time.time())) % 101
-
-
-def _env(domain: int) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    env.pop("ROS_STATIC_PEERS", None)
-    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys([str(PKG_DIR)] + [
-        p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]))
-    return env
-
-
-def _start_sim(domain: int, log_path: Path, *ros_args: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "rope_sim.sim", "--ros-args", *ros_args]
-    log = open(log_path, "wb")
-    try:
-        return subprocess.Popen(cmd, env=_env(domain), stdout=log, stderr=subprocess.STDOUT, cwd=str(REPO))
-    finally:
-        log.close()
-
-
-def _stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 15.0) -> int:
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
 
 
 class Probe(BaseProbe):
@@ -339,16 +300,16 @@ def _wait_running(probe: Probe, proc: subprocess.Popen, log_path: Path) -> None:
 
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory):
-    domain = _next_domain()
+    domain = next_domain()
     log_path = tmp_path_factory.mktemp("sim") / "sim.log"
-    proc = _start_sim(domain, log_path, "--params-file", str(CONFIG), "-p", "input.timeout:=1.0")
+    proc = start_sim(domain, log_path, "--params-file", str(CONFIG), "-p", "input.timeout:=1.0")
     probe = Probe(domain)
     try:
         _wait_running(probe, proc, log_path)
         yield Sim(proc, probe, log_path)
     finally:
         probe.close()
-        _stop(proc)
+        stop(proc)
 
 
 def _clock_t(msg) -> float:
@@ -637,13 +598,13 @@ def test_level_parameter_reloads_the_level(sim):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_stops_cleanly_and_unwritable_record_path_is_reported(sig, ros_domain_id, tmp_path):
     log_path = tmp_path / "sim.log"
-    proc = _start_sim(ros_domain_id, log_path, "-p", f"record.path:={tmp_path}/missing/dir/x.rrd")
+    proc = start_sim(ros_domain_id, log_path, "-p", f"record.path:={tmp_path}/missing/dir/x.rrd")
     probe = Probe(ros_domain_id)
     try:
         _wait_running(probe, proc, log_path)
     finally:
         probe.close()
-    code = _stop(proc, sig)
+    code = stop(proc, sig)
     log = log_path.read_text(errors="replace")
     assert code in (0, -sig), log
     assert "Traceback" not in log, log
@@ -653,7 +614,7 @@ def test_signal_stops_cleanly_and_unwritable_record_path_is_reported(sig, ros_do
 @pytest.mark.ros
 def test_invalid_start_parameter_exits_with_a_message(ros_domain_id, tmp_path):
     log_path = tmp_path / "sim.log"
-    proc = _start_sim(ros_domain_id, log_path, "-p", "gravity:=500.0")
+    proc = start_sim(ros_domain_id, log_path, "-p", "gravity:=500.0")
     assert proc.wait(timeout=30) == 2
     log = log_path.read_text(errors="replace")
     assert "gravity" in log and "maximum" in log and "Traceback" not in log
@@ -665,7 +626,7 @@ def test_record_path_writes_a_recording_with_the_fire(ros_domain_id, tmp_path):
     replay = pytest.importorskip("rope_sim.replay")
     rrd = tmp_path / "session.rrd"
     log_path = tmp_path / "sim.log"
-    proc = _start_sim(ros_domain_id, log_path, "-p", f"record.path:={rrd}")
+    proc = start_sim(ros_domain_id, log_path, "-p", f"record.path:={rrd}")
     probe = Probe(ros_domain_id)
     try:
         _wait_running(probe, proc, log_path)
@@ -677,7 +638,7 @@ def test_record_path_writes_a_recording_with_the_fire(ros_domain_id, tmp_path):
         probe.spin_for(0.5)
     finally:
         probe.close()
-    assert _stop(proc) in (0, -signal.SIGINT)
+    assert stop(proc) in (0, -signal.SIGINT)
     log = log_path.read_text(errors="replace")
     assert "Traceback" not in log and f"recording to {rrd}" in log, log
     rec = replay.read_recording(str(rrd))

@@ -44,10 +44,11 @@ FEATURES: dict[str, tuple[int, int, int, int]] = {
 SPAWN_PX = {"x": 385, "y": (ROWS - 2) * TILE_PX - 30, "width": 30, "height": 30}
 
 
-def grid() -> list[list[bool]]:
-    """The solid tiles, bottom row first."""
+def grid(features: dict | None = None) -> list[list[bool]]:
+    """The solid tiles, bottom row first, of ``features`` (name -> (c0, r0, c1, r1), half open;
+    this level's by default)."""
     solid = [[False] * COLS for _ in range(ROWS)]
-    for c0, r0, c1, r1 in FEATURES.values():
+    for c0, r0, c1, r1 in (FEATURES if features is None else features).values():
         for r in range(r0, r1):
             for c in range(c0, c1):
                 solid[r][c] = True

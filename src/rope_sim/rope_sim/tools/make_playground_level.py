@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import sys
 
-from .make_default_level import COLS, ROWS, TILE_PX, generator_main, spawn_xml, tmx_xml
+from .make_default_level import ROWS, TILE_PX, generator_main, spawn_xml, tmx_xml
+from .make_default_level import grid as features_grid
 
 # Solid rectangles in tiles, (col0, row0, col1, row1) half-open, row 0 = BOTTOM row (0.32 m tiles).
 FEATURES: dict[str, tuple[int, int, int, int]] = {
@@ -54,12 +55,7 @@ OBJECTS: list[dict] = [
 
 def grid() -> list[list[bool]]:
     """The solid tiles, bottom row first."""
-    solid = [[False] * COLS for _ in range(ROWS)]
-    for c0, r0, c1, r1 in FEATURES.values():
-        for r in range(r0, r1):
-            for c in range(c0, c1):
-                solid[r][c] = True
-    return solid
+    return features_grid(FEATURES)
 
 
 def _object_xml(oid: int, obj: dict) -> str:

@@ -203,10 +203,6 @@ class ChainRope(Rope):
         w = self._w
         w[-1] = 1.0 / self.ctx.avatar.mass  # avatar.mass is a live parameter
         w[0] = 0.0
-        free = w > 0.0
-        self._m = np.where(free, 1.0 / np.where(free, w, 1.0), 0.0)
-        # restore_swing turns the chain about node 0: only when that is its one fixed point
-        self._turnable = bool(free[1:].all())
         if self._dynamic_anchor:
             if x is None:
                 x = self._x
@@ -275,8 +271,10 @@ class ChainRope(Rope):
             # Only while the projection keeps converging: turning a chain whose projection falls
             # short feeds its error into the swing (measured: an energy blow-up at 2 substeps x 10
             # passes of the stiff spring rope, which without the turn just lost 56 % in 10 s).
-            if first and self._static_anchor is not None and self._turnable and self._calm > CALM_SUBSTEPS:
-                xn = chain_solver.restore_swing(xn, start, v, self._m, h)
+            # (it turns the chain about node 0: not while the avatar end is pinned, w = 0, too)
+            if first and self._static_anchor is not None and w[-1] > 0.0 and self._calm > CALM_SUBSTEPS:
+                m = np.concatenate(([0.0], 1.0 / w[1:]))  # interior points always have mass
+                xn = chain_solver.restore_swing(xn, start, v, m, h)
             first = False
             if blocks is None:
                 break

@@ -46,8 +46,9 @@ _dptsv_lapack = lapack.dptsv
 
 GAUSS_NEWTON_PASSES = 12  # cheap passes first; full Newton after that many unconverged ones
 # A near-static chain (converged in this many passes) is re-aimed once so it rests on its true
-# equilibrium (catenary deviation 1.1e-4 -> 1.2e-6 m at the defaults); re-aiming busier
-# substeps restarts their passes and cost 30 % in the default scene for no visible gain
+# equilibrium (catenary deviation 1.1e-4 -> 1.2e-6 m at the defaults); re-aiming every substep
+# restarts their passes: 4x the full-Newton calls in the default scene (678 against 166 in
+# 900 frames), and 2 passes instead of 1 still cost 13 % more passes, for no visible gain
 REAIM_MAX_PASSES = 1
 
 
@@ -74,11 +75,12 @@ def project(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,
     1977), the constrained Verlet step, which is symplectic and second order. The closest-point
     projection of position-based dynamics (directions at the result) removes a little of the
     swing's speed every substep: an undamped 6 m pendulum at 240 Hz lost 44 % of its energy in
-    60 s that way, against 0.25 % (no drift, only the half-step velocity's offset) with SHAKE.
+    60 s that way, against 0.25 % with SHAKE (no drift, only the half-step velocity's offset;
+    measured in a numpy model of the one pendulum).
 
     SHAKE's equations need not have an exact solution: a taut, nearly straight chain whose
-    light points may move only along their old segments stalls at ~1e-6 of the spacing
-    (measured; a least-squares solve finds no better). So SHAKE runs while it converges, and
+    light points may move only along their old segments stalled at ~1e-6 m, a few 1e-6 of the
+    spacing (measured; a least-squares solve found no better, 5e-7 m). So SHAKE runs while it converges, and
     the closest-point projection (``project_closest``) finishes from its iterate: a correction
     that small removes no measurable energy. If a segment turned too far in one substep (its
     cosine below ``min_cos``) or the solve breaks down, the closest-point projection starts over
@@ -153,16 +155,22 @@ def _project_shake(z, z_start, w, rest, alpha_t, lam, iterations, tol, unilatera
             _, _, _, dlam, info = _dgtsv(sub, diag, sup, r)
             if info != 0 or not np.isfinite(dlam).all():
                 return None
-        if unilateral:
-            new = np.maximum(lam + dlam, 0.0)
-            dlam = new - lam
-            lam[:] = new
-        else:
-            lam += dlam
-        imp = n0 * dlam
-        z[:-1] += wa * imp
-        z[1:] -= wb * imp
+        _apply(z, lam, dlam, n0, wa, wb, unilateral)
     return z, active, iterations, False
+
+
+def _apply(z, lam, dlam, dirs, wa, wb, unilateral) -> None:
+    """Add ``dlam`` to the multipliers (kept ≥ 0 when unilateral) and move the points along
+    ``dirs`` by it: node k by +w_k·dir_k·Δλ_k, node k+1 by −w_{k+1}·dir_k·Δλ_k. In place."""
+    if unilateral:
+        new = np.maximum(lam + dlam, 0.0)
+        dlam = new - lam
+        lam[:] = new
+    else:
+        lam += dlam
+    imp = dirs * dlam
+    z[:-1] += wa * imp
+    z[1:] -= wb * imp
 
 
 _dgtsv = lapack.dgtsv
@@ -189,14 +197,12 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     """
     if not unilateral and len(rest) > 1:
         return _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol)
+    # one-sided segments (the straight rope), or a single segment: plain Gauss-Newton
     wa, wb, wm = w[:-1], w[1:], w[1:-1]
     diag0 = wa + wb + alpha_t
     active = np.ones(rest.shape, dtype=bool)
-    z_pred = z
     z = z.copy()
     for passes in range(iterations):
-        if passes == GAUSS_NEWTON_PASSES and not unilateral and len(rest) > 1:
-            return _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations - passes, tol, passes)
         d = z[1:] - z[:-1]
         length = np.maximum(np.abs(d), 1e-12)
         n = d / length
@@ -216,15 +222,7 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
         _, _, dlam, info = _dptsv(diag, off, r)
         if info != 0:  # not positive definite: cannot happen with w > 0 somewhere; be safe
             dlam = r / diag
-        if unilateral:
-            new = np.maximum(lam + dlam, 0.0)
-            dlam = new - lam
-            lam[:] = new
-        else:
-            lam += dlam
-        imp = n * dlam
-        z[:-1] += wa * imp
-        z[1:] -= wb * imp
+        _apply(z, lam, dlam, n, wa, wb, unilateral)
     return z, active, iterations
 
 
