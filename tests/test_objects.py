@@ -261,6 +261,13 @@ def test_lever_pivot_offset_and_free_rotation():
     assert plank.angle < -0.2
     pin = plank.local_to_world((-1.0, 0.0))
     assert (pin.x, pin.y) == pytest.approx((19.0, 20.0), abs=1e-3)
+    # and it stays pinned while the plank swings on (pymunk's default pin stiffness: 6 mm)
+    worst = 0.0
+    for _ in range(90):
+        world.step()
+        pin = plank.local_to_world((-1.0, 0.0))
+        worst = max(worst, math.hypot(pin.x - 19.0, pin.y - 20.0))
+    assert worst < 2e-3
 
 
 # --- straight rope wrapping moving boxes ----------------------------------------------------

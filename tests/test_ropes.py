@@ -84,8 +84,10 @@ def test_no_blow_up_at_the_top_of_the_stiffness_range(kind, avatar_mass):
 def test_explicit_reference_method_is_the_naive_one():
     """The prototype's explicit springs: fine when soft, exploding when stiff. The world notices
     the blow-up, removes the rope with a fault event and keeps the avatar finite."""
+    # (explicit springs are stable only while the substep resolves them: 4 substeps here)
     soft, xs, _ = swing("spring", seconds=3.0, params={"rope.spring_method": "explicit", "rope.stiffness": 200.0,
-                                                      "rope.damping": 0.2, "rope.segment_length": 1.0})
+                                                      "rope.damping": 0.2, "rope.segment_length": 1.0,
+                                                      "physics.substeps": 4})
     assert soft.rope is not None
     stiff = scenes.pendulum("spring", params={"rope.spring_method": "explicit", "rope.stiffness": 1.0e6,
                                               "rope.damping": 0.0})

@@ -339,3 +339,55 @@ def test_initial_line_through_a_block_is_rejected():
     assert not res.ok and "passes through a block" in res.reason
     assert world.rope is None
     assert release_world(50.0).rope is not None
+
+
+# --- an avatar on the ground against the rope's pull -----------------------------------------
+
+def _post_world(kind_params=None):
+    """open_box with a post of blocks at x 26..26.5, y 0.5..2: the avatar stands on the floor
+    at x = 20 and the rope runs level to the post's face."""
+    from rope_sim import scenes
+
+    post = [(52, r) for r in range(1, 4)]
+    world = World(scenes.open_box(post), {**BASE, "rope.reel_speed": 2.0, **(kind_params or {})}, (20.0, 0.8))
+    world.step(30)  # settle on the floor
+    assert world.avatar.on_ground
+    y = world.avatar.body.position.y
+    assert world.attach((26.0, y)).ok
+    return world
+
+
+def test_the_feet_cannot_hold_against_a_fixed_end():
+    # Reeling in towards a fixed post along the floor: no footing can shorten a rope whose
+    # other end does not move, so the avatar is dragged the reeled length towards the post.
+    world = _post_world()
+    x0 = world.avatar.body.position.x
+    rest0 = world.rope.rest_length
+    world.set_input(0, -1)
+    world.step(60)
+    reeled = rest0 - world.rope.rest_length
+    assert reeled > 1.0
+    assert world.avatar.body.position.x - x0 == pytest.approx(reeled, abs=0.05)
+    assert world.rope.length == pytest.approx(world.rope.rest_length, abs=1e-3)
+
+
+def test_the_feet_hold_while_reeling_in_a_light_crate():
+    # The playground's light crate, pulled in by the straight rope: the avatar's feet hold it in
+    # place (before, the projection dragged it 0.18 m towards the crate at 4 substeps, 0.28 m at 2).
+    from pathlib import Path
+
+    from rope_sim.core.scenario import parse_scenario, run as run_scenario
+
+    repo = Path(__file__).resolve().parents[1]
+    for substeps in (2, 4):
+        scn = parse_scenario({
+            "description": "pull the light crate", "level": str(repo / "levels" / "playground.tmx"),
+            "duration": 3.0, "params": {"rope.type": "straight", "physics.substeps": substeps},
+            "inputs": [{"t": 0.5, "fire": True}, {"t": 0.6, "move": [0, -1]}, {"t": 2.5, "move": [0, 0]}],
+        }, str(repo / "scenarios" / "playground_pull.yaml"))
+        out = run_scenario(scn)
+        first, last = out["samples"][0], out["samples"][-1]
+        crate0 = {o["name"]: o for o in first["objects"]}["light_crate"]["x"]
+        crate1 = {o["name"]: o for o in last["objects"]}["light_crate"]["x"]
+        assert crate1 < crate0 - 3.0
+        assert max(abs(s["avatar"]["x"] - first["avatar"]["x"]) for s in out["samples"]) < 0.01

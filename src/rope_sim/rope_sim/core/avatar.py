@@ -122,6 +122,11 @@ class Avatar:
         if dv != 0.0:  # setting the velocity wakes a sleeping body: only when it changes
             self.body.velocity = (v.x + dv, v.y)
 
+    def grip(self) -> float:
+        """The sideways force (N) the feet can hold on the ground: what the walking control can
+        exert (m·GROUND_ACCEL); 0 in the air."""
+        return self.body.mass * GROUND_ACCEL if self.on_ground else 0.0
+
     def jump(self, params) -> bool:
         if not self.on_ground:
             return False

@@ -63,6 +63,7 @@ class RopeContext:
     blocks: Any = None  # contact.BlockSet of the level's static blocks
     emit: Callable[..., None] = lambda kind, **data: None  # world event sink
     bounds: tuple[float, float, float, float] = (-1e9, -1e9, 1e9, 1e9)  # x0, y0, x1, y1
+    grip: Callable[[], float] = lambda: 0.0  # N the avatar's feet hold sideways now (0: airborne)
     extra: dict = field(default_factory=dict)
 
 

@@ -43,18 +43,23 @@ _WRITE: dict[int, tuple[np.ndarray, pb.Buffer]] = {}
 
 
 def _write_buffer(count: int) -> tuple[np.ndarray, pb.Buffer]:
-    """A (count, 4) float array bound to a pymunk Buffer, made once per count."""
+    """A (count + 1, 4) float array whose first ``count`` rows are bound to a pymunk Buffer, made
+    once per count (the extra row holds the rope's anchor, which is not one of pymunk's bodies)."""
     entry = _WRITE.get(count)
     if entry is None:
-        data = np.zeros((count, 4))
+        data = np.zeros((count + 1, 4))
         out = pb.Buffer()
-        out.set_float_buf(data.ravel())
+        out.set_float_buf(data[:count].ravel())
         entry = _WRITE[count] = (data, out)
     return entry
 
 
 class BodyMirror:
     """Reads and writes chosen bodies' positions and velocities in one batch call.
+
+    The state is kept as complex numbers: each (px, py, vx, vy) row viewed as two complex
+    values, so a read or a write is one fancy index each for positions and velocities. A
+    leading point that is not a pymunk body (the rope's anchor) is passed in and out alongside.
 
     Keeps an index of where each chosen body sits in pymunk's native body order;
     the index is rebuilt only when that order changes: the rope added or removed
@@ -67,16 +72,17 @@ class BodyMirror:
         self._read = _READ
         self._ids_all: np.ndarray | None = None
         self._want: np.ndarray = np.zeros(0, dtype=np.int64)
-        self._index: np.ndarray = np.zeros(0, dtype=np.intp)
-        self.data = np.zeros((0, 4))  # all bodies: px, py, vx, vy (the write buffer's storage)
+        self._index: np.ndarray = np.zeros(0, dtype=np.intp)  # the anchor row first, then the bodies
+        self.data = np.zeros((1, 4))  # all bodies + the anchor row: px, py, vx, vy
+        self._cplx = self.data.view(complex)  # the same memory as (position, velocity) pairs
         self._out: pb.Buffer | None = None
 
     def choose(self, bodies: list[pymunk.Body]) -> None:
         self._want = np.array([b.id for b in bodies], dtype=np.int64)
         self._ids_all = None
 
-    def read(self) -> tuple[np.ndarray, np.ndarray]:
-        """Positions and velocities of the chosen bodies, as complex arrays x + iy."""
+    def read(self, anchor_z: complex, anchor_v: complex) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities, as complex arrays x + iy: the anchor, then the chosen bodies."""
         buf = self._read
         buf.clear()
         if self._ids_all is None:
@@ -89,11 +95,17 @@ class BodyMirror:
             buf.clear()
             pb.get_space_bodies(self.space, _FIELDS, buf)
             fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
-        if fresh.shape != self.data.shape:
-            self.data, self._out = _write_buffer(fresh.shape[0])
-        self.data[...] = fresh
-        rows = self.data[self._index]
-        return rows[:, 0] + 1j * rows[:, 1], rows[:, 2] + 1j * rows[:, 3]
+        count = fresh.shape[0]
+        if count + 1 != self.data.shape[0]:
+            self.data, self._out = _write_buffer(count)
+            self._cplx = self.data.view(complex)
+            self._index[0] = count
+        self.data[:count] = fresh
+        cp = self._cplx
+        cp[count, 0] = anchor_z
+        cp[count, 1] = anchor_v
+        idx = self._index
+        return cp[idx, 0], cp[idx, 1]
 
     def _reindex(self) -> None:
         """Find the chosen bodies in pymunk's native order (only after the order changed)."""
@@ -105,14 +117,14 @@ class BodyMirror:
         self._ids_all = ids
         where = {int(i): k for k, i in enumerate(ids)}
         # A chosen body missing here would be asleep: nothing sleeps while a rope exists.
-        self._index = np.array([where[int(i)] for i in self._want], dtype=np.intp)
+        self._index = np.array([len(ids)] + [where[int(i)] for i in self._want], dtype=np.intp)
+        self._bodies = self._index[1:]
 
     def write(self, z: np.ndarray, v: np.ndarray) -> None:
-        idx = self._index
-        self.data[idx, 0] = z.real
-        self.data[idx, 1] = z.imag
-        self.data[idx, 2] = v.real
-        self.data[idx, 3] = v.imag
+        """Write back the bodies' rows of ``z``, ``v`` (as read: the anchor first, not written)."""
+        cp, idx = self._cplx, self._bodies
+        cp[idx, 0] = z[1:]
+        cp[idx, 1] = v[1:]
         pb.set_space_bodies(self.space, _FIELDS, self._out)
 
 
@@ -156,6 +168,8 @@ class ChainRope(Rope):
         self._anchor_v0 = 0j  # anchor point velocity before space.step (dynamic anchor)
         self.anchor_tension = 0.0
         self._calm = 0  # substeps since the projection last ran out of passes
+        self._reel_pending = 0.0  # rest length still to reel this frame (set_rest_length)
+        self._reel_steps = 0
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -187,16 +201,15 @@ class ChainRope(Rope):
 
     # --- state exchange -----------------------------------------------------------
     def _gather(self) -> tuple[np.ndarray, np.ndarray]:
-        x, v = self.mirror.read()
         if self._static_anchor is not None:  # a point on the level never moves: ask pymunk once
             za, va = self._static_anchor, 0j
         else:
             a, vv = self.anchor.world(), self.anchor.velocity()
             za, va = complex(a[0], a[1]), complex(vv[0], vv[1])
-        return np.concatenate(([za], x)), np.concatenate(([va], v))
+        return self.mirror.read(za, va)
 
     def _scatter(self, x: np.ndarray, v: np.ndarray) -> None:
-        self.mirror.write(x[1:], v[1:])
+        self.mirror.write(x, v)
         self._x, self._v = x, v
 
     def _weights(self, x: np.ndarray | None = None) -> np.ndarray:
@@ -223,6 +236,7 @@ class ChainRope(Rope):
 
     # --- stepping -------------------------------------------------------------------
     def pre_substep(self, h: float) -> None:
+        self._reel_share()  # (adds or removes points: before pymunk steps them)
         if self._dynamic_anchor:
             va = self.anchor.velocity()
             self._anchor_v0 = complex(va[0], va[1])
@@ -318,9 +332,27 @@ class ChainRope(Rope):
     # --- control --------------------------------------------------------------------
     @property
     def rest_length(self) -> float:
-        return float(self.rest.sum())
+        return float(self.rest.sum()) + self._reel_pending
 
     def set_rest_length(self, length: float) -> None:
+        """Reel to ``length`` over the frame's substeps, an equal share before each one (as the
+        straight rope does): at once, a frame's worth of rope jerked the avatar (the length
+        jumped by rate/60 in one substep, then the overshoot came back as a tension spike of
+        m·Δ/h², which at 2 substeps tripped the winch's slip clutch every 4 frames)."""
+        self._reel_pending = float(length) - float(self.rest.sum())
+        self._reel_steps = max(int(self.ctx.params()["physics.substeps"]), 1)
+
+    def _reel_share(self) -> None:
+        if self._reel_steps <= 0:
+            return
+        d = self._reel_pending / self._reel_steps
+        self._reel_pending -= d
+        self._reel_steps -= 1
+        if self._reel_steps == 0:
+            self._reel_pending = 0.0
+        self._set_rest(float(self.rest.sum()) + d)
+
+    def _set_rest(self, length: float) -> None:
         delta = length - self.rest.sum()
         if delta == 0.0:
             return

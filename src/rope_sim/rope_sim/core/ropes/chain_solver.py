@@ -242,12 +242,13 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
     # A small pass budget is shared: at most half of it goes to Gauss-Newton, so the quadratic
     # full Newton gets the rest (2 substeps x 10 passes left a rigid rope stretched by 1.9 %)
     switch = min(GAUSS_NEWTON_PASSES, max(2, iterations // 2))
+    tol2 = tol * tol
     for passes in range(iterations):
         d = z[1:] - z[:-1]
         length = np.abs(d)
         r = length - target
-        worst = abs(r).max()
-        if worst < tol:
+        # Σr² < tol² implies every |r| < tol (one call, against two for the max)
+        if float(np.dot(r, r)) < tol2:
             if not reaims or passes > REAIM_MAX_PASSES:
                 return z, np.ones(rest.shape, dtype=bool), passes
             # Converged in length, but each pass pushed along its own iterate's directions, so
@@ -262,13 +263,14 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
             d = z[1:] - z[:-1]
             length = np.abs(d)
             r = length - target
-            if abs(r).max() < tol:
+            if float(np.dot(r, r)) < tol2:
                 return z, np.ones(rest.shape, dtype=bool), passes
         # (switching as soon as a pass converges slowly measured 8 % slower at 4 substeps)
         if passes == switch:
             return _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations - passes, tol, passes)
-        n = d / np.maximum(length, 1e-12)
-        off = (n[:-1] * n[1:].conj()).real * neg_wm
+        n = d / np.maximum(length, 1e-12, out=length)
+        off = (n[:-1] * n[1:].conj()).real
+        off *= neg_wm
         _, _, dlam, info = _dptsv_lapack(diag, off, r)
         if info != 0:  # not positive definite: cannot happen with w > 0 somewhere; be safe
             dlam = r / diag

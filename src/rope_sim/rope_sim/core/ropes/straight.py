@@ -82,6 +82,48 @@ _SOLID = pymunk.ShapeFilter(mask=SOLID_MASK)
 _project, _damp = chain_solver.project, chain_solver.damp
 
 
+def _project_grounded(z, w, rest: float, alpha_t: float, lam, iterations: int, tol: float, grip_h2: float):
+    """The moving segment while the avatar stands on the ground: its feet hold it sideways.
+
+    The projection moves the avatar after pymunk solved its contacts, so a sideways pull moved
+    it by w·λ every substep whatever its footing (dragging a light crate by reeling in, the
+    avatar crept 0.18 m at 4 substeps and 0.28 m at 2; the walking control only braked the
+    velocity this left). Here the avatar may move only vertically, the other end takes the
+    rest, and the result holds if the sideways force stays within the feet's grip: ``grip_h2``
+    = grip · h² (N·s², the multiplier's units). Returns (z, active, passes), or None when the
+    grip does not hold or there is nothing to move: the usual projection then slides it.
+    Scalar Newton on the one multiplier (closest point), in plain Python: two points.
+    """
+    if grip_h2 <= 0.0:
+        return None
+    q, a = complex(z[0]), complex(z[1])
+    w0, w1 = float(w[0]), float(w[1])
+    total = float(lam[0])
+    n = 0j
+    for passes in range(iterations + 1):
+        d = a - q
+        length = abs(d)
+        if length < 1e-12:
+            return None
+        n = d / length
+        r = length - rest - alpha_t * total
+        if r <= 0.0 and total <= 0.0:  # slack: nothing to hold
+            return None
+        if abs(r) < tol or passes == iterations:
+            break
+        k = w0 + w1 * n.imag * n.imag + alpha_t
+        if k <= 1e-12 * (w0 + w1):  # a static end and a level rope: the feet cannot take it up
+            return None
+        new = max(total + r / k, 0.0)
+        dl, total = new - total, new
+        q += w0 * n * dl
+        a -= 1j * w1 * n.imag * dl
+    if abs(total * n.real) > grip_h2:
+        return None
+    lam[0] = total
+    return np.array((q, a)), np.ones(1, dtype=bool), passes
+
+
 def _cross(a, b) -> float:
     return float(a[0] * b[1] - a[1] * b[0])
 
@@ -437,11 +479,16 @@ class StraightRope(Rope):
         rest = np.array((self._last_rest,))
         alpha_t = rest / self._stiffness / (h * h)
         iterations = int(self.ctx.params()["physics.iterations"])
-        # the correction acts along the segment as it was at the start of the substep (SHAKE)
-        start = None if self._start is None else np.array((z[0], complex(self._start[0], self._start[1])))
-        zn, active, self.passes = _project(z, w, rest, alpha_t, lam, iterations,
-                                          1e-7 * rest[0], unilateral=True, z_start=start,
-                                          min_cos=SHAKE_MIN_COS)
+        grounded = _project_grounded(z, w, rest[0], alpha_t[0], lam, iterations, 1e-7 * rest[0],
+                                     self.ctx.grip() * h * h)
+        if grounded is not None:
+            zn, active, self.passes = grounded
+        else:
+            # the correction acts along the segment as it was at the start of the substep (SHAKE)
+            start = None if self._start is None else np.array((z[0], complex(self._start[0], self._start[1])))
+            zn, active, self.passes = _project(z, w, rest, alpha_t, lam, iterations,
+                                              1e-7 * rest[0], unilateral=True, z_start=start,
+                                              min_cos=SHAKE_MIN_COS)
         v = v + (zn - z) / h
         if damp and self._damping > 0.0 and active.all():  # a slack rope neither pushes nor damps
             v = _damp(v, zn, w, h * self._damping / rest)
@@ -506,24 +553,38 @@ class StraightRope(Rope):
                 np.add.at(ga, owner[on], (r.conj() * g[:-1][on]).imag)  # r × g
             return gl, ga
 
-        active = False
-        z, total, g = geometry()
-        for passes in range(iterations):
-            r = total - total_rest - alpha * lam[0]
-            active = r > 0.0 or lam[0] > 0.0
-            if not active or abs(r) < tol:
-                self.passes = passes
-                break
-            gl, ga = body_grads(z, g)
-            wsum = w_av * abs(g[-1]) ** 2 + float(np.sum(inv_m * np.abs(gl) ** 2 + inv_i * ga ** 2))
-            dlam = r / (wsum + alpha)
-            new = max(lam[0] + dlam, 0.0)
-            dlam = new - lam[0]
-            lam[0] = new
-            z_av = z_av - w_av * g[-1] * dlam
-            dc -= inv_m * gl * dlam
-            dth -= inv_i * ga * dlam
+        # An avatar on the ground first holds its place sideways (see _project_grounded); if
+        # its feet cannot take the pull, the solve starts again with the avatar free.
+        lam_in = float(lam[0])
+        grip_h2 = self.ctx.grip() * h * h
+        for hold in ((True, False) if grip_h2 > 0.0 else (False,)):
+            lam[0] = lam_in
+            dc[:] = 0.0
+            dth[:] = 0.0
+            z_av = a0
+            self.passes = iterations
+            active = False
             z, total, g = geometry()
+            for passes in range(iterations):
+                r = total - total_rest - alpha * lam[0]
+                active = r > 0.0 or lam[0] > 0.0
+                if not active or abs(r) < tol:
+                    self.passes = passes
+                    break
+                gl, ga = body_grads(z, g)
+                move_av = 1j * g[-1].imag if hold else g[-1]  # the avatar's direction of motion
+                wsum = w_av * float((g[-1].conj() * move_av).real)
+                wsum += float(np.sum(inv_m * np.abs(gl) ** 2 + inv_i * ga ** 2))
+                dlam = r / (wsum + alpha)
+                new = max(lam[0] + dlam, 0.0)
+                dlam = new - lam[0]
+                lam[0] = new
+                z_av = z_av - w_av * move_av * dlam
+                dc -= inv_m * gl * dlam
+                dth -= inv_i * ga * dlam
+                z, total, g = geometry()
+            if not hold or not active or abs(lam[0] * g[-1].real) <= grip_h2:
+                break
         # Positions and velocities follow the moves (Δv = Δx / h).
         v_av = complex(av.velocity.x, av.velocity.y) + (z_av - a0) / h
         vb = np.array([complex(*b.velocity) for b in bodies]) + dc / h
