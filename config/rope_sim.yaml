@@ -14,7 +14,7 @@ world:
       size: 0.6  # m, 0.1 … 4; on reset
     physics:
       rate: 60  # Hz, 10 … 1000; live
-      substeps: 4  # 1 … 64; live
+      substeps: 2  # 1 … 64; live
       iterations: 30  # 1 … 100; live
     level: 'default.tmx'  # any; set: reloads the level
     sim:

@@ -57,7 +57,7 @@ def default_settings() -> tuple:
 
 
 DEFAULT_SETTINGS = default_settings()
-OURS = [(60, 1, 10), (60, 2, 10), (60, 2, 30), (60, 4, 10), (60, 8, 10), (60, 16, 10), (60, 4, 1), (60, 4, 2),
+OURS = [(60, 1, 10), (60, 2, 10), (60, 2, 30), (60, 4, 30), (60, 4, 10), (60, 8, 10), (60, 16, 10), (60, 4, 1), (60, 4, 2),
         (60, 4, 4), (60, 8, 2), (30, 4, 10), (120, 4, 10), (240, 4, 10), (120, 1, 10), (240, 2, 10)]
 if DEFAULT_SETTINGS not in OURS:
     OURS.insert(0, DEFAULT_SETTINGS)
@@ -73,7 +73,7 @@ QUICK_BASE = [(60, 1, 10), (60, 16, 10)]
 SWEEPS = {"ours": OURS, "explicit": EXPLICIT, "pymunk-pin": PYMUNK, "pymunk-spring": SPRINGS,
           "box2d": BOX2D, "box2d-soft": BOX2D, "seed-straight": SPRINGS}
 # the 60 s energy runs use shorter sweeps
-ENERGY_SWEEPS = {"ours": list(dict.fromkeys([(60, 1, 10), (60, 2, 30), DEFAULT_SETTINGS, (60, 16, 10),
+ENERGY_SWEEPS = {"ours": list(dict.fromkeys([(60, 1, 10), (60, 2, 30), (60, 4, 30), DEFAULT_SETTINGS, (60, 16, 10),
                                               (240, 4, 10)])),
                  "explicit": [(60, 4, 10), (1000, 8, 10)],
                  "pymunk-pin": [(60, 1, 10), (60, 4, 10), (240, 16, 10), (240, 64, 10)],

@@ -93,7 +93,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               min=0.1, max=4.0),
     ParamSpec("physics.rate", _I, 60, "Hz", "Frames per simulated second; each frame is one fixed step of 1/rate s.",
               min=10, max=1000),
-    ParamSpec("physics.substeps", _I, 4, "1",
+    ParamSpec("physics.substeps", _I, 2, "1",
               "Substeps per frame: gravity, contacts and the rope's constraint projection run this often.",
               min=1, max=64),
     ParamSpec("physics.iterations", _I, 30, "1",

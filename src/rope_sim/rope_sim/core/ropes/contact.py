@@ -12,16 +12,35 @@ from __future__ import annotations
 import numpy as np
 
 
+CANDIDATE_MARGIN = 1.0  # m: the candidate blocks are found for the points' box grown by this
+
+
 class BlockSet:
     """Axis-aligned static rectangles as arrays (x0, y0, x1, y1)."""
 
     def __init__(self, blocks):
         arr = np.array([(b.x0, b.y0, b.x1, b.y1) for b in blocks], dtype=float).reshape(-1, 4)
         self.x0, self.y0, self.x1, self.y1 = arr.T.copy()
+        # The blocks near the points, grown by each point's radius, kept while the points stay
+        # within a box CANDIDATE_MARGIN larger than theirs: finding them is most of a push-out
+        # that moves nothing (a rope moves centimetres a substep).
+        self._cand: tuple | None = None
 
     def near(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray:
         """Indices of the blocks overlapping a box (the rope's bounds)."""
         return np.flatnonzero((self.x0 < hi_x) & (self.x1 > lo_x) & (self.y0 < hi_y) & (self.y1 > lo_y))
+
+    def _candidates(self, count, radius, movable, lo_x, hi_x, lo_y, hi_y) -> tuple:
+        rad = np.asarray(radius, dtype=float)
+        m = CANDIDATE_MARGIN
+        big = float(rad.max())
+        idx = self.near(lo_x - m - big, lo_y - m - big, hi_x + m + big, hi_y + m + big)
+        grown: tuple = (None,) * 5
+        if idx.size:
+            r = rad[:, None] if rad.ndim else rad
+            grown = (self.x0[idx] - r, self.y0[idx] - r, self.x1[idx] + r, self.y1[idx] + r, movable[:, None])
+        self._cand = (radius, movable, count, lo_x - m, hi_x + m, lo_y - m, hi_y + m) + grown
+        return self._cand
 
     def push_out(self, z: np.ndarray, radius, movable: np.ndarray) -> tuple[np.ndarray, bool]:
         """Move every movable point (complex z) out of every block, by the shortest way.
@@ -34,17 +53,17 @@ class BlockSet:
         if zm.size == 0:
             return z, False
         xr, yi = zm.real, zm.imag
-        rad = np.asarray(radius, dtype=float)
-        big = float(rad.max())
-        idx = self.near(xr.min() - big, yi.min() - big, xr.max() + big, yi.max() + big)
-        if idx.size == 0:
+        lo_x, hi_x, lo_y, hi_y = float(xr.min()), float(xr.max()), float(yi.min()), float(yi.max())
+        c = self._cand
+        if (c is None or c[0] is not radius or c[1] is not movable or len(z) != c[2]
+                or not (c[3] <= lo_x and hi_x <= c[4] and c[5] <= lo_y and hi_y <= c[6])):
+            c = self._candidates(len(z), radius, movable, lo_x, hi_x, lo_y, hi_y)
+        x0, y0, x1, y1, mov = c[7:]
+        if x0 is None:
             return z, False
         x = z.real[:, None]
         y = z.imag[:, None]
-        r = rad[:, None] if rad.ndim else rad
-        x0, y0 = self.x0[idx] - r, self.y0[idx] - r
-        x1, y1 = self.x1[idx] + r, self.y1[idx] + r
-        inside = (x > x0) & (x < x1) & (y > y0) & (y < y1) & movable[:, None]
+        inside = (x > x0) & (x < x1) & (y > y0) & (y < y1) & mov
         if not inside.any():
             return z, False
         # Penetration depth towards each of the four faces; leave by the smallest.
