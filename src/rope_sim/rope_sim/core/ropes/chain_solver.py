@@ -464,9 +464,9 @@ def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, m: np.
     r0 = (z_start - a).conj() * m
     # cross(p, q) = Im(conj(p)·q). Turned by φ the momentum is Im(A·e^{iφ})/h with A = Σ r0·(z − a)
     # (the r0·(z_start − a) terms are real), so the angle that gives the wanted W is exact:
-    # |A|·sin(arg A + φ) = h·W.
-    want = float((r0 * v_free).imag.sum())
-    A = complex((r0 * (z - a)).sum())
+    # |A|·sin(arg A + φ) = h·W.  (np.dot of complex arrays sums r0·q without conjugating)
+    want = float(np.dot(r0, v_free).imag)
+    A = complex(np.dot(r0, z) - a * r0.sum())
     s = h * want / abs(A) if abs(A) > 0.0 else math.inf
     if not abs(s) <= 1.0:
         return z
