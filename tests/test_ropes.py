@@ -99,6 +99,41 @@ def test_explicit_reference_method_is_the_naive_one():
     assert math.isfinite(p.x) and math.isfinite(p.y)
 
 
+@pytest.mark.parametrize("stiffness", [2.0e3, SPECS["rope.stiffness"].default, 1.0e6])
+def test_a_hanging_rope_nudged_sideways_still_settles_on_hooke(stiffness):
+    # The Hooke test above hangs the avatar exactly below the anchor. Nudged 1 mm sideways, the
+    # rope must still come to rest on the same stretch and hold the avatar's whole weight (the
+    # Gauss-Newton projection alone left it holding 0.85 of it at 2 substeps, 0.71 at 4, its
+    # light points buzzing sideways).
+    critical = 2.0 * math.sqrt(stiffness * 6.0 * 5.0)
+    world = scenes.hanging("spring", params={"rope.stiffness": stiffness, "rope.damping": critical})
+    body = world.avatar.body
+    body.position = (body.position.x + 1e-3, body.position.y)
+    world.step(600)
+    stretch, tension = [], []
+    for _ in range(120):
+        world.step()
+        stretch.append(world.rope.length - world.rope.rest_length)
+        tension.append(world.rope.tension)
+    expected = scenes.hooke_stretch(6.0, 5.0, 0.05, stiffness, G, world.rope.constraint_count)
+    assert np.mean(stretch) == pytest.approx(expected, rel=0.01)
+    assert np.mean(tension) == pytest.approx(5.0 * G, rel=0.01)
+    assert np.abs(world.rope.points()[1:-1, 0] - world.rope.points()[0, 0]).max() < 2e-3
+
+
+def test_a_hanging_rigid_rope_nudged_sideways_holds_the_weight():
+    world = scenes.hanging("rigid")
+    body = world.avatar.body
+    body.position = (body.position.x + 1e-3, body.position.y)
+    world.step(600)
+    tension = []
+    for _ in range(120):
+        world.step()
+        tension.append(world.rope.tension)
+    assert np.mean(tension) == pytest.approx(5.0 * G, rel=0.01)
+    assert max(tension) < 1.02 * 5.0 * G
+
+
 @pytest.mark.parametrize("kind", ["spring", "rigid"])
 def test_rope_collides_with_blocks_and_never_enters_one(kind):
     # a peg right under the rope's swing path: the rope drapes over it

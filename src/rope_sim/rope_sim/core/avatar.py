@@ -15,6 +15,7 @@ import pymunk
 from .ropes.base import CAT_AVATAR, CAT_LEVEL, CAT_OBJECT
 
 GROUND_ACCEL = 60.0  # m/s², how fast walking reaches and leaves the move speed
+GRIP_SLIP_SPEED = 0.1  # m/s over the ground: faster, the feet slide (or walk) and do not hold a rope
 GROUND_NORMAL_Y = 0.7  # a contact counts as ground when its normal is this close to vertical
 CORNER_RADIUS_FRACTION = 0.08  # rounded corners slide over seams instead of catching
 
@@ -123,9 +124,14 @@ class Avatar:
             self.body.velocity = (v.x + dv, v.y)
 
     def grip(self) -> float:
-        """The sideways force (N) the feet can hold on the ground: what the walking control can
-        exert (m·GROUND_ACCEL); 0 in the air."""
-        return self.body.mass * GROUND_ACCEL if self.on_ground else 0.0
+        """The sideways force (N) the feet can hold against a rope: what the walking control can
+        exert (m·GROUND_ACCEL) while they stand still on the ground (static friction); 0 in the
+        air or once they slide or walk (faster than GRIP_SLIP_SPEED over the ground)."""
+        if not self.on_ground:
+            return 0.0
+        if abs(self.body.velocity.x - self._ground_velocity[0]) > GRIP_SLIP_SPEED:
+            return 0.0
+        return self.body.mass * GROUND_ACCEL
 
     def jump(self, params) -> bool:
         if not self.on_ground:

@@ -32,6 +32,10 @@ from .coupling import apply_correction, is_dynamic, point_inverse_mass
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
 MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blown up
+# Below this avatar-end speed (m/s) the projection is solved to the exact closest point (full
+# Newton), which sets the rope's rest shape and tension; faster, Gauss-Newton's cheaper result
+# (see chain_solver._gauss_newton) is used: at 2 substeps the swinging default scene costs the same.
+SETTLE_SPEED = 0.1
 CALM_SUBSTEPS = 30  # converged projections in a row before restore_swing acts
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 
@@ -265,19 +269,44 @@ class ChainRope(Rope):
             alpha_t = self.rest / self._stiffness / (h * h)
         else:
             alpha_t = np.zeros_like(self.rest)
-        lam = np.zeros_like(self.rest)
-        iterations = int(self.ctx.params()["physics.iterations"])
-        tol = TOLERANCE * self.spacing
-        blocks = self.ctx.blocks
         # pymunk moved the positions with the velocities from before this substep's gravity:
         # predict with the new velocities (symplectic Euler), so gravity enters the projection
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
         xp = x + self._pending_gravity(h) * h
+        # (not for an avatar standing on the ground: its feet, not the rope, set where it rests,
+        # and the exact projection moved it along the floor while it reeled in a crate, 0.28 m)
+        settling = abs(v[-1]) < SETTLE_SPEED and self.ctx.grip() == 0.0
+        xn, lam = self._project(xp, w, alpha_t, h, v, settling)
+        v_in0 = v[0]
+        v = v + (xn - xp) / h
+        if self.compliant and self._damping > 0.0:
+            v = chain_solver.damp(v, xn, w, h * self._damping / self.rest)
+        self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
+        self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
+        if self.compliant:
+            # T = EA·strain of the end segments, from the final geometry: the multipliers summed
+            # over the contact rounds overstate it when a block pushes the points back
+            ends = np.abs(xn[[1, -1]] - xn[[0, -2]])
+            t = self._stiffness * np.maximum(ends - self.rest[[0, -1]], 0.0) / self.rest[[0, -1]]
+            self.anchor_tension, self.tension = float(t[0]), float(t[1])
+        else:
+            self.tension = float(lam[-1] / (h * h))
+            self.anchor_tension = float(lam[0] / (h * h))
+
+    def _project(self, xp: np.ndarray, w: np.ndarray, alpha_t: np.ndarray, h: float, v: np.ndarray,
+                 settling: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The length projection alternated with the block push-out (push-out last), and the
+        swing restoration after the first round. Returns the positions and the multipliers."""
+        lam = np.zeros_like(self.rest)
+        iterations = int(self.ctx.params()["physics.iterations"])
+        tol = TOLERANCE * self.spacing
+        blocks = self.ctx.blocks
         xn = xp
         start = self._x  # where this substep started
         first = True
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
-            xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol)
+            xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol,
+                                                              exact=settling)
             if self.passes >= iterations:
                 self._calm = 0
             elif first:
@@ -298,21 +327,7 @@ class ChainRope(Rope):
             xn, touched = blocks.push_out(xn, self._radii, self._movable)
             if not touched:
                 break
-        v_in0 = v[0]
-        v = v + (xn - xp) / h
-        if self.compliant and self._damping > 0.0:
-            v = chain_solver.damp(v, xn, w, h * self._damping / self.rest)
-        self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
-        self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
-        if self.compliant:
-            # T = EA·strain of the end segments, from the final geometry: the multipliers summed
-            # over the contact rounds overstate it when a block pushes the points back
-            ends = np.abs(xn[[1, -1]] - xn[[0, -2]])
-            t = self._stiffness * np.maximum(ends - self.rest[[0, -1]], 0.0) / self.rest[[0, -1]]
-            self.anchor_tension, self.tension = float(t[0]), float(t[1])
-        else:
-            self.tension = float(lam[-1] / (h * h))
-            self.anchor_tension = float(lam[0] / (h * h))
+        return xn, lam
 
     def _pending_gravity(self, h: float) -> np.ndarray:
         gx, gy = self.ctx.space.gravity

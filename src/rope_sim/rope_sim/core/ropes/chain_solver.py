@@ -178,7 +178,7 @@ _dgtsv = lapack.dgtsv
 
 def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,
                     lam: np.ndarray, iterations: int, tol: float,
-                    unilateral: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+                    unilateral: bool = False, exact: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
     """Project node positions ``z`` onto the chain's length constraints (closest point).
 
     Positions are complex numbers x + iy (n+1,): half the numpy calls of an
@@ -196,7 +196,7 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     (measured: the default scene's rope tore out to its maximum length within 20 frames).
     """
     if not unilateral and len(rest) > 1:
-        return _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol)
+        return _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact)
     # one-sided segments (the straight rope), or a single segment: plain Gauss-Newton
     wa, wb, wm = w[:-1], w[1:], w[1:-1]
     diag0 = wa + wb + alpha_t
@@ -226,7 +226,7 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     return z, active, iterations
 
 
-def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
+def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=False):
     """``project_closest`` for a two-sided chain: the same passes with fewer numpy calls.
 
     (This loop is most of a substep's cost: every call saved is ~0.5 µs a pass.)
@@ -242,6 +242,13 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol):
     # A small pass budget is shared: at most half of it goes to Gauss-Newton, so the quadratic
     # full Newton gets the rest (2 substeps x 10 passes left a rigid rope stretched by 1.9 %)
     switch = min(GAUSS_NEWTON_PASSES, max(2, iterations // 2))
+    if exact:
+        # The closest point itself: full Newton unless the first pass converged (and is then
+        # re-aimed). A Gauss-Newton result from more passes is off the closest point, and in a
+        # nearly static chain that offset acts as a force: a hanging spring rope nudged 1e-9 m
+        # sideways held 0.95-0.97 of the avatar's weight, its light points buzzing at 0.7 m/s
+        # (measured); with this, 0.9999.
+        switch = 1
     tol2 = tol * tol
     for passes in range(iterations):
         d = z[1:] - z[:-1]
@@ -464,9 +471,9 @@ def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, m: np.
     r0 = (z_start - a).conj() * m
     # cross(p, q) = Im(conj(p)·q). Turned by φ the momentum is Im(A·e^{iφ})/h with A = Σ r0·(z − a)
     # (the r0·(z_start − a) terms are real), so the angle that gives the wanted W is exact:
-    # |A|·sin(arg A + φ) = h·W.  (np.dot of complex arrays sums r0·q without conjugating)
-    want = float(np.dot(r0, v_free).imag)
-    A = complex(np.dot(r0, z) - a * r0.sum())
+    # |A|·sin(arg A + φ) = h·W.
+    want = float((r0 * v_free).imag.sum())
+    A = complex((r0 * (z - a)).sum())
     s = h * want / abs(A) if abs(A) > 0.0 else math.inf
     if not abs(s) <= 1.0:
         return z
