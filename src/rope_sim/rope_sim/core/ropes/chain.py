@@ -36,6 +36,7 @@ MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blo
 # Newton), which sets the rope's rest shape and tension; faster, Gauss-Newton's cheaper result
 # (see chain_solver._gauss_newton) is used: at 2 substeps the swinging default scene costs the same.
 SETTLE_SPEED = 0.1
+SETTLE_ACCEL = 1e-5  # m/s²: the force (per unit mass) the settling projection may be off by
 CALM_SUBSTEPS = 30  # converged projections in a row before restore_swing acts
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 
@@ -276,7 +277,8 @@ class ChainRope(Rope):
         # (not for an avatar standing on the ground: its feet, not the rope, set where it rests,
         # and the exact projection moved it along the floor while it reeled in a crate, 0.28 m)
         settling = abs(v[-1]) < SETTLE_SPEED and self.ctx.grip() == 0.0
-        xn, lam = self._project(xp, w, alpha_t, h, v, settling)
+        exact = SETTLE_ACCEL * h * h if settling else 0.0  # off the closest point by at most this (m)
+        xn, lam = self._project(xp, w, alpha_t, h, v, exact)
         v_in0 = v[0]
         v = v + (xn - xp) / h
         if self.compliant and self._damping > 0.0:
@@ -294,7 +296,7 @@ class ChainRope(Rope):
             self.anchor_tension = float(lam[0] / (h * h))
 
     def _project(self, xp: np.ndarray, w: np.ndarray, alpha_t: np.ndarray, h: float, v: np.ndarray,
-                 settling: bool) -> tuple[np.ndarray, np.ndarray]:
+                 exact: float) -> tuple[np.ndarray, np.ndarray]:
         """The length projection alternated with the block push-out (push-out last), and the
         swing restoration after the first round. Returns the positions and the multipliers."""
         lam = np.zeros_like(self.rest)
@@ -306,7 +308,7 @@ class ChainRope(Rope):
         first = True
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
             xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol,
-                                                              exact=settling)
+                                                              exact=exact)
             if self.passes >= iterations:
                 self._calm = 0
             elif first:

@@ -178,7 +178,7 @@ _dgtsv = lapack.dgtsv
 
 def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,
                     lam: np.ndarray, iterations: int, tol: float,
-                    unilateral: bool = False, exact: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+                    unilateral: bool = False, exact: float = 0.0) -> tuple[np.ndarray, np.ndarray, int]:
     """Project node positions ``z`` onto the chain's length constraints (closest point).
 
     Positions are complex numbers x + iy (n+1,): half the numpy calls of an
@@ -226,7 +226,7 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     return z, active, iterations
 
 
-def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=False):
+def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=0.0):
     """``project_closest`` for a two-sided chain: the same passes with fewer numpy calls.
 
     (This loop is most of a substep's cost: every call saved is ~0.5 µs a pass.)
@@ -243,12 +243,14 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=False):
     # full Newton gets the rest (2 substeps x 10 passes left a rigid rope stretched by 1.9 %)
     switch = min(GAUSS_NEWTON_PASSES, max(2, iterations // 2))
     if exact:
-        # The closest point itself: full Newton unless the first pass converged (and is then
-        # re-aimed). A Gauss-Newton result from more passes is off the closest point, and in a
-        # nearly static chain that offset acts as a force: a hanging spring rope nudged 1e-9 m
-        # sideways held 0.95-0.97 of the avatar's weight, its light points buzzing at 0.7 m/s
-        # (measured); with this, 0.9999.
-        switch = 1
+        # The closest point itself, by full Newton until the lengths and the closest point's
+        # condition both hold. A Gauss-Newton result is off the closest point, and in a nearly
+        # static chain that offset acts as a force: a hanging spring rope nudged 1e-9 m sideways
+        # held 0.85 of the avatar's weight, its light points buzzing at 0.7 m/s (measured).
+        # ``exact`` is how far (m) the result may be off the closest point: a displacement off by
+        # e each substep is a force m·e/h², so it scales with h² (a fixed 1e-6 of the spacing
+        # left a catenary 4.8e-6 of its sag off at 240 Hz x 4)
+        return _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, 0, stationary=exact)
     tol2 = tol * tol
     for passes in range(iterations):
         d = z[1:] - z[:-1]
@@ -323,7 +325,7 @@ class _KKTPattern:
 _PATTERNS: dict[int, _KKTPattern] = {}
 
 
-def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes):
+def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, stationary=0.0):
     """Full Newton on  M(x − x*) + Jᵀλ = 0,  C(x) − α̃λ = 0  with the Hessian M + Σλ∇²C.
 
     For a segment ∇²C is ±(I − n·nᵀ)/l on its two nodes: the geometric stiffness that
@@ -358,12 +360,14 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes):
         return length, nv, g, r, float(abs(r).max() + abs(g).max())
 
     length, nv, g, rc, size = residual(z, lam)
+    wmax = float(w.max())
     blocks = np.empty((3, n + 1))
     geo = np.empty((3, n))
     off = np.empty((3, n))
     nab = np.empty((4, n))
     for k in range(iterations):
-        if abs(rc).max() < tol:
+        # (``stationary`` > 0: the closest point's condition too, as a displacement W·g, metres)
+        if abs(rc).max() < tol and (not stationary or float(np.abs(g).max()) * wmax < stationary):
             return z, np.ones(n, dtype=bool), passes + k
         nx, ny = nv.real, nv.imag
         kk = lam / length
