@@ -276,3 +276,27 @@ def test_a_small_pass_budget_still_converges():
     world, xs, stretch = swing("rigid", seconds=4.0, params={"physics.substeps": 2, "physics.iterations": 10})
     assert world.rope is not None and not world.pop_events()
     assert stretch.max() < 1e-4
+
+
+def test_a_fast_fine_chain_takes_more_substeps_and_stays_stable():
+    # 200 points on 10 m at 30 Hz: at the bottom of the swing the points move ~1.6 spacings a
+    # substep at the default 2 substeps, where Newton stalled in the push-out rounds against the
+    # ceiling and the rope stored 0.2-0.5 of the swing's energy in stretch for a frame, or blew
+    # up. The chain asks for enough substeps that no point moves more than one spacing.
+    from rope_sim.bench import stability
+
+    cell = {**stability.DEFAULT, "rate": 30, "segments": 200}
+    sim = stability.build("spring", cell)
+    world = sim.world
+    rope = world.rope
+    assert rope.substeps_needed(1 / 30) == 1  # at rest
+    e0 = sim.energy()
+    scale = 5.0 * G * 10.0 * 0.5
+    worst, most = 0.0, 1
+    for _ in range(150):
+        world.step()
+        worst = max(worst, (sim.energy() - e0) / scale)
+        most = max(most, world.rope.substeps_needed(1 / 30))
+    assert worst < 0.02
+    assert world.rope.length < 1.01 * world.rope.rest_length
+    assert most > world.params["physics.substeps"]

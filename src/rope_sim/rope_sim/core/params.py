@@ -94,7 +94,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("physics.rate", _I, 60, "Hz", "Frames per simulated second; each frame is one fixed step of 1/rate s.",
               min=10, max=1000),
     ParamSpec("physics.substeps", _I, 2, "1",
-              "Substeps per frame: gravity, contacts and the rope's constraint projection run this often.",
+              "Substeps per frame (at least): gravity, contacts and the rope's constraint projection run this "
+              "often. A chain whose points would move more than one spacing in a substep takes more.",
               min=1, max=64),
     ParamSpec("physics.iterations", _I, 30, "1",
               "Most Newton passes of the rope's length projection per substep (stops early once converged).",

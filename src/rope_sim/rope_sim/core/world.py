@@ -301,9 +301,11 @@ class World:
     def _step_frame(self) -> None:
         p = self._params
         dt = 1.0 / p["physics.rate"]
-        n = p["physics.substeps"]
-        h = dt / n
         rope = self.rope
+        n = p["physics.substeps"]
+        if rope is not None:  # a fast, fine chain asks for more (ChainRope.substeps_needed)
+            n = max(n, rope.substeps_needed(dt))
+        h = dt / n
         objects = self.objects
         self.last_commands = {"move": list(self._move), "jump": self._jump, "actions": self._actions}
         self._actions = []

@@ -85,6 +85,11 @@ class Rope(ABC):
     def post_substep(self, h: float) -> None:
         """After space.step(h): project constraints, update velocities."""
 
+    def substeps_needed(self, dt: float) -> int:
+        """Substeps this rope needs in a frame of ``dt`` seconds (the world takes at least
+        ``physics.substeps``). 1 unless a rope model asks for more."""
+        return 1
+
     def post_frame(self, dt: float) -> None:
         """Once per frame after the substeps (bookkeeping, events)."""
 

@@ -19,6 +19,7 @@ pulls the crate as hard as the crate pulls the rope. Kinematic and static anchor
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
@@ -37,6 +38,8 @@ MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blo
 # (see chain_solver._gauss_newton) is used: at 2 substeps the swinging default scene costs the same.
 SETTLE_SPEED = 0.1
 SETTLE_ACCEL = 1e-5  # m/s²: the force (per unit mass) the settling projection may be off by
+MAX_SPACINGS_PER_SUBSTEP = 1.0  # a point moving farther in one substep makes the frame take more
+MAX_SUBSTEPS = 16  # ... but never more than this many per frame
 CALM_SUBSTEPS = 30  # converged projections in a row before restore_swing acts
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 
@@ -330,6 +333,14 @@ class ChainRope(Rope):
             if not touched:
                 break
         return xn, lam
+
+    def substeps_needed(self, dt: float) -> int:
+        """Enough substeps that no point moves more than MAX_SPACINGS_PER_SUBSTEP spacings in one:
+        past that the projection's start is so far from its answer that Newton stalls (a
+        200-point chain swinging at 8 m/s at 30 Hz x 2 substeps, 2.7 spacings a substep)."""
+        speed = float(np.abs(self._v).max()) if self._v.size else 0.0
+        need = speed * dt / (MAX_SPACINGS_PER_SUBSTEP * self.spacing)
+        return int(min(math.ceil(need), MAX_SUBSTEPS)) if need > 1.0 else 1
 
     def _pending_gravity(self, h: float) -> np.ndarray:
         gx, gy = self.ctx.space.gravity

@@ -410,6 +410,11 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, stati
             if trial[4] < size:  # (NaN compares false: a non-finite trial is halved too)
                 break
             step *= 0.5
+        else:
+            # no step of 1/8 or more reduces the residual: stop at the best iterate so far (taking
+            # the last trial anyway once stretched a 200-point chain swinging into a block at
+            # 30 Hz x 2 substeps to 2.9 times its length in one frame)
+            return z, np.ones(n, dtype=bool), passes + iterations
         z, lam[:] = zc, lc
         length, nv, g, rc, size = trial
     return z, np.ones(n, dtype=bool), passes + iterations
