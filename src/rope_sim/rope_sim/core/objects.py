@@ -38,8 +38,9 @@ import pymunk
 from .level import Block, Level, LevelError, LevelObject
 from .ropes.base import CAT_OBJECT
 
-# A lever's pin corrects half its drift every 1/60 s (pymunk's default, a tenth, let a falling
-# 4 m plank's pin wander 2.9 mm at 4 substeps and 6 mm at 2; now 0.6 and 1.2 mm; measured).
+# A lever's pin and angle limit correct half their error every 1/60 s. pymunk's default, a
+# tenth, let a falling 4 m plank's pin wander 6 mm at 2 substeps (now 1.2 mm), and under a
+# hanging avatar's 90 N·m the pin sagged 23 mm and the limit gave 1.35° (now 4 mm and 0.24°).
 PIN_ERROR_BIAS = (1.0 - 0.5) ** 60
 
 __all__ = ["OBJECT_TYPES", "ObjectSpec", "LevelObjects", "parse_objects", "build_objects"]
@@ -288,6 +289,7 @@ class LevelObjects:
                     self.constraints.append(pin)
                     if sp.limits is not None:
                         lim = pymunk.RotaryLimitJoint(space.static_body, body, sp.limits[0], sp.limits[1])
+                        lim.error_bias = PIN_ERROR_BIAS
                         new.append(lim)
                         self.constraints.append(lim)
             shape.friction = sp.friction
