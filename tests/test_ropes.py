@@ -279,8 +279,8 @@ def test_a_small_pass_budget_still_converges():
 
 
 def test_a_fast_fine_chain_takes_more_substeps_and_stays_stable():
-    # 200 points on 10 m at 30 Hz: at the bottom of the swing the points move ~1.6 spacings a
-    # substep at the default 2 substeps, where Newton stalled in the push-out rounds against the
+    # 200 points on 10 m at 30 Hz: at the bottom of the swing the points move ~2.7-3.3 spacings
+    # a substep at the default 2 substeps, where Newton stalled in the push-out rounds against the
     # ceiling and the rope stored 0.2-0.5 of the swing's energy in stretch for a frame, or blew
     # up. The chain asks for enough substeps that no point moves more than one spacing.
     from rope_sim.bench import stability

@@ -337,7 +337,7 @@ class ChainRope(Rope):
     def substeps_needed(self, dt: float) -> int:
         """Enough substeps that no point moves more than MAX_SPACINGS_PER_SUBSTEP spacings in one:
         past that the projection's start is so far from its answer that Newton stalls (a
-        200-point chain swinging at 8 m/s at 30 Hz x 2 substeps, 2.7 spacings a substep)."""
+        200-point, 10 m chain swinging at 8-10 m/s at 30 Hz x 2 substeps, 2.7-3.3 spacings a substep)."""
         speed = float(np.abs(self._v).max()) if self._v.size else 0.0
         need = speed * dt / (MAX_SPACINGS_PER_SUBSTEP * self.spacing)
         return int(min(math.ceil(need), MAX_SUBSTEPS)) if need > 1.0 else 1

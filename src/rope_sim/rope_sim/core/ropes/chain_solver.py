@@ -188,7 +188,9 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     multipliers of this substep (tension·h², updated in place). Stops after
     ``iterations`` Newton passes or once every segment's residual is below
     ``tol`` (metres). ``unilateral`` segments act only while stretched or
-    carrying tension. Returns (z, active mask, passes used).
+    carrying tension. ``exact`` > 0 (metres; two-sided chains): solve to the true closest
+    point, within that distance, by full Newton (a settling rope). Returns (z, active mask,
+    passes used).
 
     No warm start from the previous substep's multipliers: applied along this substep's
     directions they move a light point at a kink by w·λ·(kink angle), centimetres to metres
