@@ -300,3 +300,29 @@ def test_a_fast_fine_chain_takes_more_substeps_and_stays_stable():
     assert worst < 0.02
     assert world.rope.length < 1.01 * world.rope.rest_length
     assert most > world.params["physics.substeps"]
+
+
+def test_push_out_with_kept_candidate_blocks_matches_a_fresh_search():
+    # BlockSet keeps the blocks near the points while the points stay in a box 1 m larger than
+    # theirs; a rope wandering over a field of blocks must get exactly what a fresh search gives.
+    from rope_sim.core.level import Block
+    from rope_sim.core.ropes.contact import BlockSet
+
+    rng = np.random.default_rng(7)
+    blocks = [Block(x, y, x + 0.5, y + 0.5) for x in np.arange(0.0, 20.0, 1.5) for y in np.arange(0.0, 10.0, 1.5)]
+    kept = BlockSet(blocks)
+    radius = np.full(30, 0.05)
+    radius[-1] = 0.3
+    movable = np.ones(30, dtype=bool)
+    movable[0] = False
+    z = 2.0 + 2.0j + np.cumsum(rng.normal(0, 0.1, 30) + 1j * rng.normal(0, 0.1, 30))
+    moved = 0
+    for _ in range(400):
+        z = z + 0.05 * (rng.normal(size=30) + 1j * rng.normal(size=30)) + 0.03
+        a, ta = kept.push_out(z, radius, movable)
+        b, tb = BlockSet(blocks).push_out(z, radius, movable)
+        assert ta == tb
+        np.testing.assert_array_equal(a, b)
+        moved += ta
+        z = a
+    assert moved > 50  # the walk did run into blocks

@@ -109,8 +109,10 @@ def _project_grounded(z, w, rest: float, alpha_t: float, lam, iterations: int, t
         r = length - rest - alpha_t * total
         if r <= 0.0 and total <= 0.0:  # slack: nothing to hold
             return None
-        if abs(r) < tol or passes == iterations:
+        if abs(r) < tol:
             break
+        if passes == iterations:  # not converged: the feet's hold is not a solution here
+            return None
         k = w0 + w1 * n.imag * n.imag + alpha_t
         if k <= 1e-12 * (w0 + w1):  # a static end and a level rope: the feet cannot take it up
             return None
@@ -583,8 +585,10 @@ class StraightRope(Rope):
                 dc -= inv_m * gl * dlam
                 dth -= inv_i * ga * dlam
                 z, total, g = geometry()
-            if not hold or not active or abs(lam[0] * g[-1].real) <= grip_h2:
+            if not hold or not active:  # (slack: there is nothing to hold)
                 break
+            if self.passes < iterations and abs(lam[0] * g[-1].real) <= grip_h2:
+                break  # the feet hold: keep it
         # Positions and velocities follow the moves (Δv = Δx / h).
         v_av = complex(av.velocity.x, av.velocity.y) + (z_av - a0) / h
         vb = np.array([complex(*b.velocity) for b in bodies]) + dc / h
