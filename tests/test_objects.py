@@ -407,3 +407,20 @@ def test_playground_scenario_pulls_in_the_light_crate(kind):
     assert end["light_crate"]["x"] < start["light_crate"]["x"] - 1.5
     assert abs(last["avatar"]["x"] - first["avatar"]["x"]) < 0.2
     assert end["heavy_crate"]["x"] == pytest.approx(start["heavy_crate"]["x"], abs=0.01)
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+def test_the_feet_hold_a_chain_rope_while_reeling_in_the_light_crate(kind):
+    # The chain's projection moves the avatar after pymunk's contacts: reeling the crate in
+    # dragged the standing avatar 0.09 m (spring) and 0.02 m (rigid) before its feet held.
+    scn = parse_scenario({
+        "description": "pull the light crate", "level": str(PLAYGROUND), "duration": 3.0,
+        "params": {"rope.type": kind},
+        "inputs": [{"t": 0.5, "fire": True}, {"t": 0.6, "move": [0, -1]}, {"t": 2.5, "move": [0, 0]}],
+    }, str(REPO / "scenarios" / "playground_pull.yaml"))
+    out = run(scn)
+    first, last = out["samples"][0], out["samples"][-1]
+    crate0 = {o["name"]: o for o in first["objects"]}["light_crate"]["x"]
+    crate1 = {o["name"]: o for o in last["objects"]}["light_crate"]["x"]
+    assert crate1 < crate0 - 3.0
+    assert max(abs(s["avatar"]["x"] - first["avatar"]["x"]) for s in out["samples"]) < 0.01

@@ -277,11 +277,24 @@ class ChainRope(Rope):
         # predict with the new velocities (symplectic Euler), so gravity enters the projection
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
         xp = x + self._pending_gravity(h) * h
-        # (not for an avatar standing on the ground: its feet, not the rope, set where it rests,
-        # and the exact projection moved it along the floor while it reeled in a crate, 0.28 m)
+        # (not for an avatar standing on the ground: its feet, not the rope, set where it rests)
         settling = abs(v[-1]) < SETTLE_SPEED and self.ctx.grip() == 0.0
         exact = SETTLE_ACCEL * h * h if settling else 0.0  # off the closest point by at most this (m)
         xn, lam = self._project(xp, w, alpha_t, h, v, exact)
+        grip = self.ctx.grip() if w[-1] > 0.0 else 0.0
+        if grip > 0.0 and lam[-1] > 0.0 and (xn[-1] - xp[-1]).real != 0.0:
+            # The rope pulled the feet of an avatar standing still on the ground: they hold it up
+            # to their grip. Project again with the avatar end fixed, and keep that if it
+            # converged, no segment pushes (a straight two-sided chain would shove what is at
+            # its other end) and the feet can take the pull. The projection moves the avatar
+            # after pymunk's contacts, so without this reeling in the playground's light crate
+            # dragged the avatar 0.09 m (spring) and 0.02 m (rigid) along the floor.
+            held = w.copy()
+            held[-1] = 0.0
+            xh, lh = self._project(xp, held, alpha_t, h, v, exact)
+            converged = self.passes < int(self.ctx.params()["physics.iterations"])
+            if converged and float(lh.min()) >= 0.0 and self._feet_hold(xh, lh, grip, 1.0 / w[-1], h):
+                xn, lam, w = xh, lh, held
         v_in0 = v[0]
         v = v + (xn - xp) / h
         if self.compliant and self._damping > 0.0:
@@ -333,6 +346,17 @@ class ChainRope(Rope):
             if not touched:
                 break
         return xn, lam
+
+    def _feet_hold(self, xn: np.ndarray, lam: np.ndarray, grip: float, mass: float, h: float) -> bool:
+        """Whether the avatar's feet can take the pull the fixed-end projection needed: sideways
+        within ``grip`` (N) and upwards less than its weight (more lifts it off the ground)."""
+        d = xn[-2] - xn[-1]  # the rope pulls the avatar along its last segment
+        length = abs(d)
+        if length <= 0.0:
+            return True
+        pull = d / length * (float(lam[-1]) / (h * h))
+        weight = mass * abs(self.ctx.space.gravity[1])
+        return abs(pull.real) <= grip and pull.imag < weight
 
     def substeps_needed(self, dt: float) -> int:
         """Enough substeps that no point moves more than MAX_SPACINGS_PER_SUBSTEP spacings in one:
