@@ -391,14 +391,18 @@ def test_playground_has_every_object_type():
     assert any(s.type == "platform" and s.y > 0.6 * ceiling and s.path[0][1] == s.path[-1][1] for s in specs)
 
 
+def _pull_light_crate(kind: str, params: dict | None = None) -> dict:
+    """The playground: fire right at the light crate and reel it in for 1.9 s."""
+    return run(parse_scenario({
+        "description": "fire right at the light crate and reel it in",
+        "level": str(PLAYGROUND), "duration": 3.0, "params": {"rope.type": kind, **(params or {})},
+        "inputs": [{"t": 0.5, "fire": True}, {"t": 0.6, "move": [0, -1]}, {"t": 2.5, "move": [0, 0]}],
+    }, str(REPO / "scenarios" / "playground_pull.yaml")))
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_playground_scenario_pulls_in_the_light_crate(kind):
-    scn = parse_scenario({
-        "description": "fire right at the light crate and reel it in",
-        "level": str(PLAYGROUND), "duration": 3.0, "params": {"rope.type": kind},
-        "inputs": [{"t": 0.5, "fire": True}, {"t": 0.6, "move": [0, -1]}, {"t": 2.5, "move": [0, 0]}],
-    }, str(REPO / "scenarios" / "playground_pull.yaml"))
-    out = run(scn)
+    out = _pull_light_crate(kind)
     kinds = [e["kind"] for e in out["events"]]
     assert "rope_attached" in kinds and "object_fault" not in kinds and "rope_fault" not in kinds
     first, last = out["samples"][0], out["samples"][-1]
@@ -409,16 +413,13 @@ def test_playground_scenario_pulls_in_the_light_crate(kind):
     assert end["heavy_crate"]["x"] == pytest.approx(start["heavy_crate"]["x"], abs=0.01)
 
 
-@pytest.mark.parametrize("kind", ["spring", "rigid"])
-def test_the_feet_hold_a_chain_rope_while_reeling_in_the_light_crate(kind):
-    # The chain's projection moves the avatar after pymunk's contacts: reeling the crate in
-    # dragged the standing avatar 0.09 m (spring) and 0.02 m (rigid) before its feet held.
-    scn = parse_scenario({
-        "description": "pull the light crate", "level": str(PLAYGROUND), "duration": 3.0,
-        "params": {"rope.type": kind},
-        "inputs": [{"t": 0.5, "fire": True}, {"t": 0.6, "move": [0, -1]}, {"t": 2.5, "move": [0, 0]}],
-    }, str(REPO / "scenarios" / "playground_pull.yaml"))
-    out = run(scn)
+@pytest.mark.parametrize("substeps", [2, 4])
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_feet_hold_while_reeling_in_the_light_crate(kind, substeps):
+    # The rope's projection moves the avatar after pymunk's contacts: reeling the crate in dragged
+    # the standing avatar 0.28 m (straight; 0.18 m at 4 substeps), 0.09 m (spring) and 0.02 m
+    # (rigid) before its feet held.
+    out = _pull_light_crate(kind, {"physics.substeps": substeps})
     first, last = out["samples"][0], out["samples"][-1]
     crate0 = {o["name"]: o for o in first["objects"]}["light_crate"]["x"]
     crate1 = {o["name"]: o for o in last["objects"]}["light_crate"]["x"]

@@ -370,24 +370,3 @@ def test_the_feet_cannot_hold_against_a_fixed_end():
     assert world.avatar.body.position.x - x0 == pytest.approx(reeled, abs=0.05)
     assert world.rope.length == pytest.approx(world.rope.rest_length, abs=1e-3)
 
-
-def test_the_feet_hold_while_reeling_in_a_light_crate():
-    # The playground's light crate, pulled in by the straight rope: the avatar's feet hold it in
-    # place (before, the projection dragged it 0.18 m towards the crate at 4 substeps, 0.28 m at 2).
-    from pathlib import Path
-
-    from rope_sim.core.scenario import parse_scenario, run as run_scenario
-
-    repo = Path(__file__).resolve().parents[1]
-    for substeps in (2, 4):
-        scn = parse_scenario({
-            "description": "pull the light crate", "level": str(repo / "levels" / "playground.tmx"),
-            "duration": 3.0, "params": {"rope.type": "straight", "physics.substeps": substeps},
-            "inputs": [{"t": 0.5, "fire": True}, {"t": 0.6, "move": [0, -1]}, {"t": 2.5, "move": [0, 0]}],
-        }, str(repo / "scenarios" / "playground_pull.yaml"))
-        out = run_scenario(scn)
-        first, last = out["samples"][0], out["samples"][-1]
-        crate0 = {o["name"]: o for o in first["objects"]}["light_crate"]["x"]
-        crate1 = {o["name"]: o for o in last["objects"]}["light_crate"]["x"]
-        assert crate1 < crate0 - 3.0
-        assert max(abs(s["avatar"]["x"] - first["avatar"]["x"]) for s in out["samples"]) < 0.01

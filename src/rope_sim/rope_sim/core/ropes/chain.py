@@ -277,12 +277,12 @@ class ChainRope(Rope):
         # predict with the new velocities (symplectic Euler), so gravity enters the projection
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
         xp = x + self._pending_gravity(h) * h
+        grip = self.ctx.grip()  # N the avatar's feet hold now (0: not standing still on the ground)
         # (not for an avatar standing on the ground: its feet, not the rope, set where it rests)
-        settling = abs(v[-1]) < SETTLE_SPEED and self.ctx.grip() == 0.0
+        settling = abs(v[-1]) < SETTLE_SPEED and grip == 0.0
         exact = SETTLE_ACCEL * h * h if settling else 0.0  # off the closest point by at most this (m)
         xn, lam = self._project(xp, w, alpha_t, h, v, exact)
-        grip = self.ctx.grip() if w[-1] > 0.0 else 0.0
-        if grip > 0.0 and lam[-1] > 0.0 and (xn[-1] - xp[-1]).real != 0.0:
+        if grip > 0.0 and w[-1] > 0.0 and lam[-1] > 0.0 and (xn[-1] - xp[-1]).real != 0.0:
             # The rope pulled the feet of an avatar standing still on the ground: they hold it up
             # to their grip. Project again with the avatar end fixed, and keep that if it
             # converged, no segment pushes (a straight two-sided chain would shove what is at

@@ -46,7 +46,7 @@ _dptsv_lapack = lapack.dptsv
 
 GAUSS_NEWTON_PASSES = 12  # cheap passes first; full Newton after that many unconverged ones
 # A near-static chain (converged in this many passes) is re-aimed once so it rests on its true
-# equilibrium (catenary deviation 1.1e-4 -> 1.2e-6 m at the defaults); re-aiming every substep
+# equilibrium (catenary deviation 1.1e-4 -> 1.2e-6 m at 60 Hz x 4 substeps); re-aiming every substep
 # restarts their passes: 4x the full-Newton calls in the default scene (678 against 166 in
 # 900 frames), and 2 passes instead of 1 still cost 13 % more passes, for no visible gain
 REAIM_MAX_PASSES = 1
