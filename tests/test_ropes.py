@@ -278,6 +278,81 @@ def test_a_small_pass_budget_still_converges():
     assert stretch.max() < 1e-4
 
 
+def _dense_newton_step(z, z_pred, w, rest, alpha_t, lam):
+    """One full Newton step of the projection, from the (x, y, λ) KKT system solved densely."""
+    n, m = len(rest), len(z)
+    d = z[1:] - z[:-1]
+    ln = np.abs(d)
+    nv = d / ln
+    free = w > 0
+    mass = np.where(free, 1.0 / np.where(free, w, 1.0), 0.0)
+    K = np.zeros((2 * m, 2 * m))
+    J = np.zeros((n, 2 * m))
+    g = mass * (z - z_pred)
+    for s in range(n):
+        nn = np.array([nv[s].real, nv[s].imag])
+        P = lam[s] / ln[s] * (np.eye(2) - np.outer(nn, nn))
+        a, b = 2 * s, 2 * s + 2
+        K[a:a + 2, a:a + 2] += P
+        K[b:b + 2, b:b + 2] += P
+        K[a:a + 2, b:b + 2] -= P
+        K[b:b + 2, a:a + 2] -= P
+        J[s, a:a + 2], J[s, b:b + 2] = -nn, nn
+        g[s] -= nv[s] * lam[s]
+        g[s + 1] += nv[s] * lam[s]
+    K += np.diag(np.repeat(mass, 2))
+    for i in np.flatnonzero(~free):  # a fixed node does not move
+        K[2 * i:2 * i + 2, :] = 0.0
+        K[:, 2 * i:2 * i + 2] = 0.0
+        K[2 * i:2 * i + 2, 2 * i:2 * i + 2] = np.eye(2)
+        J[:, 2 * i:2 * i + 2] = 0.0
+        g[i] = 0.0
+    A = np.block([[K, J.T], [J, -np.diag(alpha_t)]])
+    r = ln - rest - alpha_t * lam
+    rhs = -np.concatenate((np.column_stack((g.real, g.imag)).ravel(), r))
+    sol = np.linalg.solve(A, rhs)
+    return z + sol[0:2 * m:2] + 1j * sol[1:2 * m:2], lam + sol[2 * m:]
+
+
+@pytest.mark.parametrize("compliant", [False, True])
+def test_full_newton_in_segment_space_is_the_kkt_newton_step(compliant):
+    # The full Newton projection solves a 2n system in segment space (a transverse multiplier per
+    # segment in place of the node coordinates); its step must be the one of the whole KKT system.
+    from rope_sim.core.ropes.chain_solver import _kkt_newton
+
+    rng = np.random.default_rng(7)
+    n = 9
+    z_pred = 3 + 2j + np.concatenate(([0], np.cumsum(0.4 * np.exp(1j * (-1.3 + 0.4 * rng.standard_normal(n))))))
+    w = np.concatenate(([0.0], rng.uniform(50, 500, n - 1), [0.2]))
+    rest = np.abs(np.diff(z_pred)) * 0.98
+    alpha_t = np.full(n, 0.01 if compliant else 0.0)
+    lam = rng.uniform(1e-4, 3e-3, n)  # in tension, as Gauss-Newton leaves it
+    z = z_pred + 1e-3 * (rng.standard_normal(n + 1) + 1j * rng.standard_normal(n + 1))
+    z[0] = z_pred[0]
+    want_z, want_lam = _dense_newton_step(z, z_pred, w, rest, alpha_t, lam)
+    got_lam = lam.copy()
+    got_z, _, _ = _kkt_newton(z, z_pred, w, rest, alpha_t, got_lam, 1, 0.0, 0)
+    assert np.abs(got_z - want_z).max() < 1e-12
+    assert np.abs(got_lam - want_lam).max() < 1e-12 * np.abs(want_lam).max()
+    assert np.abs(got_z - z).max() > 1e-4  # it did take a step
+
+
+def test_full_newton_converges_with_a_compressed_segment():
+    # A pushed segment (λ < 0) has negative geometric stiffness and can make the segment-space
+    # system indefinite; the projection must still end on the lengths.
+    from rope_sim.core.ropes.chain_solver import _kkt_newton
+
+    n = 6
+    z_pred = np.concatenate(([0j], np.cumsum(np.full(n, 0.5 * np.exp(-0.3j)))))
+    z_pred[3] += 0.3j  # a kink that squeezes its neighbours
+    w = np.concatenate(([0.0], np.full(n - 1, 1000.0), [0.2]))
+    rest = np.full(n, 0.5)
+    lam = np.array([1e-3, 1e-3, -5e-2, -5e-2, 1e-3, 1e-3])
+    z, _, passes = _kkt_newton(z_pred.copy(), z_pred, w, rest, np.zeros(n), lam, 30, 1e-10, 0)
+    assert np.abs(np.abs(np.diff(z)) - rest).max() < 1e-10
+    assert passes < 30 and np.isfinite(z).all()
+
+
 def test_a_fast_fine_chain_takes_more_substeps_and_stays_stable():
     # 200 points on 10 m at 30 Hz: at the bottom of the swing the points move ~2.7-3.3 spacings
     # a substep at the default 2 substeps, where Newton stalled in the push-out rounds against the

@@ -18,7 +18,7 @@ linearisation is not. Gauss-Newton converges only linearly, and slowly once a
 substep moves the points by a good part of their spacing (long, fine chains:
 200 points needed ~46 passes); so after GAUSS_NEWTON_PASSES unconverged passes
 the projection switches to full Newton on the KKT system, geometric stiffness
-included (a banded solve, quadratic convergence: ~7 passes at 200 points).
+included (a banded solve in segment space, quadratic convergence: ~7 passes at 200 points).
 
 Swing energy: the closest-point projection loses a little of the swing every substep; the
 straight rope's segment is projected along its start direction instead (SHAKE, ``project`` with
@@ -294,59 +294,32 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=0.0):
     return z, np.ones(rest.shape, dtype=bool), iterations
 
 
-class _KKTPattern:
-    """Where the entries of the chain's KKT matrix sit in LAPACK band storage.
-
-    Unknowns, interleaved so the matrix is banded (4 sub- and 4 super-diagonals):
-    x0, y0, λ0, x1, y1, λ1, …, x_n, y_n.
-    """
-
-    KL = KU = 4
-
-    def __init__(self, n: int):
-        i = np.arange(n + 1)
-        a, b = i[:-1], i[1:]
-        lj = 3 * a + 2
-        xi, yi = 3 * i, 3 * i + 1
-        rows = [xi, xi, yi, yi]  # node blocks: xx, xy, yx, yy
-        cols = [xi, yi, xi, yi]
-        for ra, ca in ((3 * a, 3 * b), (3 * a, 3 * b + 1), (3 * a + 1, 3 * b), (3 * a + 1, 3 * b + 1)):
-            rows += [ra, ca]  # node a - node b, both triangles
-            cols += [ca, ra]
-        for rn in (3 * a, 3 * a + 1, 3 * b, 3 * b + 1):
-            rows += [rn, lj]  # node - multiplier, both triangles
-            cols += [lj, rn]
-        rows.append(lj)
-        cols.append(lj)
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        self.index = (self.KL + self.KU + rows - cols, cols)
-        self.ab = np.zeros((2 * self.KL + self.KU + 1, 3 * n + 2))
-        self.rhs = np.empty(3 * n + 2)
-
-
-_PATTERNS: dict[int, _KKTPattern] = {}
+_dpbsv = lapack.dpbsv
+_NO_BEND = 1e250  # 1/(geometric stiffness) of a segment without tension: no transverse coupling
 
 
 def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, stationary=0.0):
     """Full Newton on  M(x − x*) + Jᵀλ = 0,  C(x) − α̃λ = 0  with the Hessian M + Σλ∇²C.
 
-    For a segment ∇²C is ±(I − n·nᵀ)/l on its two nodes: the geometric stiffness that
-    Gauss-Newton leaves out. Fixed nodes (w = 0) keep an identity row. A step that does
-    not reduce the residual is halved (a simple line search).
+    For a segment ∇²C is (I − n·nᵀ)/l = t·tᵀ/l on its two nodes (t ⊥ n): the geometric
+    stiffness that Gauss-Newton leaves out, rank one per segment. With a transverse multiplier
+    μ = (λ/l)·T·dx per segment beside dλ, the nodes drop out (M is diagonal) and what is left
+    is a system in segment space, (J; T)·W·(J; T)ᵀ + diag(α̃, l/λ), block tridiagonal in 2×2
+    blocks and positive definite while every λ ≥ 0: a banded Cholesky (LAPACK ``dpbsv``,
+    3 sub-diagonals) on 2n unknowns, the same Newton step as the full (x, y, λ) system solved
+    by banded LU on 3n + 2 unknowns, at 0.64 of its cost a call (measured on recorded calls).
+    A compressed segment (λ < 0) makes it indefinite: its geometric stiffness is then dropped
+    (a Gauss-Newton direction for that segment). Fixed nodes (w = 0) do not move. A step that
+    does not reduce the residual is halved (a simple line search).
     """
     n = len(rest)
-    pat = _PATTERNS.get(n)
-    if pat is None:
-        pat = _PATTERNS.setdefault(n, _KKTPattern(n))
-    fixed = w == 0.0
-    free = ~fixed
-    any_fixed = bool(fixed.any())
-    mass = np.where(fixed, 0.0, 1.0 / np.where(fixed, 1.0, w))
-    # the masks as factors: one multiply per array instead of a where
-    neg_pair = -(free[:-1] & free[1:]).astype(float)
-    neg_fa, fb = -free[:-1].astype(float), free[1:].astype(float)
-    neg_alpha = -alpha_t
-    identity = np.array([[1.0], [0.0], [1.0]])  # a fixed node's xx, xy, yy
+    fixed = np.flatnonzero(w == 0.0)
+    mass = 1.0 / np.where(w == 0.0, np.inf, w)  # (fixed nodes: 0)
+    wsum = w[:-1] + w[1:]
+    diag_l = wsum + alpha_t
+    neg_wm = -w[1:-1]
+    ab = np.zeros((4, 2 * n), order="F")  # lower band storage, unknowns dλ0, μ0, dλ1, μ1, ...
+    rhs = np.empty(2 * n)
 
     def residual(zc, lc):
         d = zc[1:] - zc[:-1]
@@ -356,55 +329,46 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, stati
         f = nv * lc
         g[:-1] -= f
         g[1:] += f
-        if any_fixed:
-            g[fixed] = 0.0
+        g[fixed] = 0.0
         r = length - rest - alpha_t * lc
         return length, nv, g, r, float(abs(r).max() + abs(g).max())
 
     length, nv, g, rc, size = residual(z, lam)
     wmax = float(w.max())
-    blocks = np.empty((3, n + 1))
-    geo = np.empty((3, n))
-    off = np.empty((3, n))
-    nab = np.empty((4, n))
     for k in range(iterations):
         # (``stationary`` > 0: the closest point's condition too, as a displacement W·g, metres)
         if abs(rc).max() < tol and (not stationary or float(np.abs(g).max()) * wmax < stationary):
             return z, np.ones(n, dtype=bool), passes + k
-        nx, ny = nv.real, nv.imag
-        kk = lam / length
-        # λ/l (I − n nᵀ) per segment: xx = λ/l·ny², xy = −λ/l·nx·ny, yy = λ/l·nx²
-        kny = kk * ny
-        np.multiply(kny, ny, out=geo[0])
-        np.multiply(kny, nx, out=geo[1])
-        np.negative(geo[1], out=geo[1])
-        np.multiply(kk * nx, nx, out=geo[2])
-        blocks[:, :-1] = geo
-        blocks[:, -1] = 0.0
-        blocks[:, 1:] += geo
-        blocks[0] += mass
-        blocks[2] += mass
-        if any_fixed:
-            blocks[:, fixed] = identity
-        np.multiply(geo, neg_pair, out=off)
-        np.multiply(nx, neg_fa, out=nab[0])
-        np.multiply(ny, neg_fa, out=nab[1])
-        np.multiply(nx, fb, out=nab[2])
-        np.multiply(ny, fb, out=nab[3])
-        ab = pat.ab
-        ab[:] = 0.0
-        ab[pat.index] = np.concatenate((blocks[0], blocks[1], blocks[1], blocks[2], off[0], off[0], off[1], off[1],
-                                        off[1], off[1], off[2], off[2], nab[0], nab[0], nab[1], nab[1], nab[2],
-                                        nab[2], nab[3], nab[3], neg_alpha))
-        rhs = pat.rhs
-        rhs[0::3] = -g.real
-        rhs[1::3] = -g.imag
-        rhs[2::3] = -rc
-        _, _, sol, info = _dgbsv(_KKTPattern.KL, _KKTPattern.KU, ab, rhs)
+        q = nv[:-1] * nv[1:].conj()  # cos + i·sin of each joint's angle
+        qr = q.real * neg_wm
+        qi = q.imag * neg_wm
+        u = w * g
+        p = nv.conj() * (u[1:] - u[:-1])  # (J·W·g, T·W·g) per segment
+        rhs[0::2] = rc - p.real
+        rhs[1::2] = -p.imag
+        geo = lam / length
+        for clamp in (False, True):
+            if clamp:  # indefinite: drop the compressed segments' (negative) geometric stiffness
+                geo = np.maximum(geo, 0.0)
+            ab[0, 0::2] = diag_l
+            ab[0, 1::2] = wsum + 1.0 / np.where(np.abs(geo) < 1.0 / _NO_BEND, 1.0 / _NO_BEND, geo)
+            ab[1, 0::2] = 0.0
+            ab[1, 1:-1:2] = -qi  # dλ_{s+1} – μ_s
+            ab[2, 0:-2:2] = qr  # dλ_{s+1} – dλ_s
+            ab[2, 1:-2:2] = qr  # μ_{s+1} – μ_s
+            ab[3, 0:-3:2] = qi  # μ_{s+1} – dλ_s
+            ab[3, 1::2] = 0.0
+            _, sol, info = _dpbsv(ab, rhs, lower=1, overwrite_ab=1)
+            if info == 0 or clamp:
+                break
         if info != 0:
             break
-        dz = sol[0::3] + 1j * sol[1::3]
-        dl = sol[2::3]
+        dl = sol[0::2]
+        f = nv * (dl + 1j * sol[1::2])
+        f2 = g.copy()
+        f2[1:] += f
+        f2[:-1] -= f
+        dz = -w * f2
         step = 1.0
         for _ in range(4):
             zc, lc = z + step * dz, lam + step * dl
@@ -420,9 +384,6 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, stati
         z, lam[:] = zc, lc
         length, nv, g, rc, size = trial
     return z, np.ones(n, dtype=bool), passes + iterations
-
-
-_dgbsv = lapack.dgbsv
 
 
 def damp(v: np.ndarray, z: np.ndarray, w: np.ndarray, b_h: np.ndarray) -> np.ndarray:
