@@ -43,6 +43,20 @@ def test_hooke_positions_agree_with_scenes_hooke_stretch():
     assert -y[-1] - 6.0 == pytest.approx(scenes.hooke_stretch(6.0, 5.0, 0.05, 2e4, 9.81, 24), rel=1e-12)
 
 
+@pytest.mark.parametrize("engine", ["ours", "seed-straight"])
+def test_wrap_case_measures_against_the_release_height(engine):
+    # The reference is where the avatar was let go (25 - 6·cos 50° m), not where it is after the
+    # first frame: by then it has dropped g·sin²50°·dt²/2 = 8e-4 m at 60 Hz, which the case's
+    # error used to count as if the swing had lost it.
+    sim = accuracy.build("wrap", "straight", engine, (60, 2, 10))
+    probe = accuracy._Probe("wrap", "straight", sim)
+    release = scenes.ANCHOR[1] - 6.0 * math.cos(math.radians(50.0))
+    assert probe.y_release == pytest.approx(release, abs=1e-9)
+    sim.step()
+    probe(sim, 0)
+    assert release - probe.y[0] > 5e-4  # after one frame it is already lower
+
+
 def test_pareto_front_and_comparison():
     costs = [1, 2, 3, 4, 10]
     errs = [1e-1, 1e-2, 5e-2, 1e-3, math.inf]

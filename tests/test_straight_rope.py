@@ -370,3 +370,49 @@ def test_the_feet_cannot_hold_against_a_fixed_end():
     assert world.avatar.body.position.x - x0 == pytest.approx(reeled, abs=0.05)
     assert world.rope.length == pytest.approx(world.rope.rest_length, abs=1e-3)
 
+
+
+def _trajectory(fast: bool, make, inputs) -> np.ndarray:
+    from rope_sim.core.ropes import straight
+
+    old = straight.PINNED_FAST_PATH
+    straight.PINNED_FAST_PATH = fast
+    try:
+        world = make()
+        out = []
+        for f in range(len(inputs)):
+            world.set_input(*inputs[f])
+            world.step()
+            b = world.avatar.body
+            out.append((b.position.x, b.position.y, b.velocity.x, b.velocity.y, world.rope.tension, world.rope.passes))
+        return np.array(out)
+    finally:
+        straight.PINNED_FAST_PATH = old
+
+
+def _standing_world():
+    from rope_sim import scenes
+
+    world = World(scenes.open_box(), {"rope.type": "straight", "rope.damping": 20.0}, (20.0, 1.0))
+    for _ in range(30):  # land
+        world.step()
+    assert world.attach((23.0, 25.0)).ok
+    return world
+
+
+@pytest.mark.parametrize("scene", ["peg swing", "standing, reeled in and out"])
+def test_plain_python_projection_matches_the_numpy_one(scene):
+    # The projection from a static point runs in plain Python (numpy's call overhead was most of
+    # the straight rope's cost); it must be the same solve: slack, taut, SHAKE, closest point
+    # after a wrap, footing and damping.
+    if scene == "peg swing":
+        make = lambda: release_world(50.0, params={"rope.damping": 5.0})  # noqa: E731
+        inputs = [(0.0, 0.0)] * 400
+    else:
+        make = _standing_world
+        inputs = [(1.0, 0.0)] * 30 + [(0.0, -1.0)] * 120 + [(0.0, 0.0)] * 60 + [(0.0, 1.0)] * 60 + [(-1.0, 0.0)] * 60
+    fast, numpy_path = _trajectory(True, make, inputs), _trajectory(False, make, inputs)
+    assert np.abs(fast[:, :4] - numpy_path[:, :4]).max() < 1e-9
+    assert np.abs(fast[:, 4] - numpy_path[:, 4]).max() < 1e-6 * max(1.0, np.abs(numpy_path[:, 4]).max())
+    assert (fast[:, 5] == numpy_path[:, 5]).all()
+    assert np.ptp(fast[:, 1]) > 0.5 and fast[:, 4].max() > 10.0  # it moved, on a taut rope

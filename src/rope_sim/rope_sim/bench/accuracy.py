@@ -208,6 +208,9 @@ class _Probe:
         self.npts = 0
         self.every = every
         self.e0 = sim.energy() if case == "energy" else None
+        # the release height: before the first frame (after it the avatar has already dropped
+        # g·sin²θ·dt²/2 along its arc, 8e-4 m at 60 Hz, which the first frame's sample counted)
+        self.y_release = sim.end().imag if case == "wrap" else None
 
     def __call__(self, sim, f):
         c = self.case
@@ -356,7 +359,7 @@ def errors(case: str, model: str, engine: str, sim, probe: _Probe) -> dict:
         out["value"], out["reference"] = float(e[-1] - e[0]) / scale if len(e) else math.nan, 0.0
     elif case == "wrap":
         y = np.array(probe.y)
-        y0 = y[0] if len(y) else math.nan
+        y0 = probe.y_release
         turns = _turning_heights(y, int(0.5 / sim.dt))
         if engine in ("ours", "explicit"):
             kinds = [e["kind"] for e in sim.events]

@@ -73,6 +73,7 @@ MAX_BOX_WRAPS = 4  # per substep
 # SHAKE only while the segment turns less than ~2.6 degrees in a substep: its correction is not
 # along the segment, so it moves the avatar sideways by up to L·θ²/2, an area the sweep never saw
 SHAKE_MIN_COS = 0.999
+PINNED_FAST_PATH = True  # the plain-Python projection from a static point (False: numpy's, for tests)
 
 _DIAGONALS = np.array([(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]) / math.sqrt(2.0)
 _SOLID = pymunk.ShapeFilter(mask=SOLID_MASK)
@@ -80,6 +81,67 @@ _SOLID = pymunk.ShapeFilter(mask=SOLID_MASK)
 
 # The moving segment is a one-segment chain: the chain's exact projection and damping serve it.
 _project, _damp = chain_solver.project, chain_solver.damp
+
+
+def _closest_pinned(q: complex, a: complex, w1: float, rest: float, alpha_t: float, lam: float,
+                    iterations: int, tol: float) -> tuple[complex, bool, int, float]:
+    """``chain_solver.project_closest`` for one one-sided segment from a fixed point ``q``.
+
+    Returns (avatar position, active, passes, multiplier).
+    """
+    active = True
+    for passes in range(iterations):
+        d = a - q
+        length = max(abs(d), 1e-12)
+        r = length - rest - alpha_t * lam
+        active = r > 0.0 or lam > 0.0
+        if not active or abs(r) < tol:
+            return a, active, passes, lam
+        new = max(lam + r / (w1 + alpha_t), 0.0)
+        a -= w1 * (d / length) * (new - lam)
+        lam = new
+    return a, active, iterations, lam
+
+
+def _project_pinned(q: complex, a: complex, a_start: complex | None, w1: float, rest: float,
+                    alpha_t: float, lam: float, iterations: int, tol: float) -> tuple[complex, bool, int, float]:
+    """``chain_solver.project`` (SHAKE, then the closest point) for the common case in plain Python:
+    one one-sided segment from a static point ``q`` to the avatar at ``a`` (inverse mass ``w1``),
+    which started the substep at ``a_start`` (None: unknown). The same passes and stopping rules
+    as the numpy version (a test compares them); two points do not pay for numpy's call overhead.
+    Returns (avatar position, active, passes, multiplier).
+    """
+    if a_start is None:
+        return _closest_pinned(q, a, w1, rest, alpha_t, lam, iterations, tol)
+    lam0, a0 = lam, a
+    d0 = a_start - q
+    n0 = d0 / max(abs(d0), 1e-12)
+    shake = min(iterations, chain_solver.SHAKE_PASSES)
+    last = math.inf
+    for passes in range(shake + 1):
+        d = a - q
+        length = max(abs(d), 1e-12)
+        r = length - rest - alpha_t * lam
+        if not (r > 0.0 or lam > 0.0):
+            return a, False, passes, lam
+        worst = abs(r)
+        if worst < tol:
+            return a, True, passes, lam
+        if passes == shake or worst > chain_solver.SHAKE_STALL * last:
+            break
+        last = worst
+        c = (d / length * n0.conjugate()).real
+        diag = w1 * c + alpha_t
+        if c < SHAKE_MIN_COS or diag <= 0.0:  # the start direction does not fit: closest point
+            return _closest_pinned(q, a0, w1, rest, alpha_t, lam0, iterations, tol)
+        new = max(lam + r / diag, 0.0)
+        a -= w1 * n0 * (new - lam)
+        lam = new
+    if passes >= iterations:
+        return a, True, passes, lam
+    # the closest point from SHAKE's iterate, SHAKE's compliance stretch taken into the rest length
+    a, active, more, lam_c = _closest_pinned(q, a, w1, rest + alpha_t * lam, alpha_t, 0.0, iterations - passes, tol)
+    return a, active, passes + more, lam + lam_c
 
 
 def _project_grounded(z, w, rest: float, alpha_t: float, lam, iterations: int, tol: float, grip_h2: float):
@@ -418,7 +480,9 @@ class StraightRope(Rope):
                 self._project(h, after, lam, damp=False)
         # Tension from the final geometry (T = EA·strain of the elastic segment): the multiplier
         # summed over the push-out rounds overstates it when the avatar is wedged against a block.
-        self.tension = float(self._stiffness * max(self.length - self.rest_length, 0.0) / max(self._last_rest, 1e-9))
+        q, av = self._last_point(), self.ctx.avatar.position
+        stretch = math.hypot(av.x - q[0], av.y - q[1]) - self._last_rest - self._reel_pending
+        self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
         self.anchor_force = self.tension
         self._a0 = self._avatar_pos()
 
@@ -472,6 +536,9 @@ class StraightRope(Rope):
         q = last.world()
         w0 = 0.0
         body = last.body
+        if body.body_type == pymunk.Body.STATIC and PINNED_FAST_PATH:
+            self._project_static(h, complex(q[0], q[1]), complex(a[0], a[1]), lam, damp)
+            return
         if body.body_type == pymunk.Body.DYNAMIC:
             w0 = 1.0 / body.mass
         va = last.velocity()
@@ -499,6 +566,33 @@ class StraightRope(Rope):
         dq = zn[0] - z[0]
         if w0 > 0.0:  # a pivot on a dynamic body takes its share as an impulse
             body.apply_impulse_at_world_point((dq.real / (h * w0), dq.imag / (h * w0)), tuple(q))
+
+    def _project_static(self, h: float, q: complex, a: complex, lam: np.ndarray, damp: bool) -> None:
+        """``_project`` with the last fixed point on a static body, in plain Python (same results)."""
+        av = self.ctx.avatar
+        w1 = 1.0 / av.mass
+        v1 = complex(av.velocity.x, av.velocity.y)
+        rest = self._last_rest
+        alpha_t = rest / self._stiffness / (h * h)
+        iterations = int(self.ctx.params()["physics.iterations"])
+        tol = 1e-7 * rest
+        grounded = _project_grounded((q, a), (0.0, w1), rest, alpha_t, lam, iterations, tol, self.ctx.grip() * h * h)
+        if grounded is not None:
+            zn, act, self.passes = grounded
+            an, active = complex(zn[1]), bool(act[0])
+        else:
+            start = None if self._start is None else complex(self._start[0], self._start[1])
+            an, active, self.passes, lam[0] = _project_pinned(q, a, start, w1, rest, alpha_t, float(lam[0]),
+                                                              iterations, tol)
+        v1 += (an - a) / h
+        if damp and self._damping > 0.0 and active:  # a slack rope neither pushes nor damps
+            d = an - q
+            n = d / max(abs(d), 1e-12)
+            b_h = h * self._damping / rest
+            mu = (v1 * n.conjugate()).real / (w1 + 1.0 / b_h)  # chain_solver.damp, one segment
+            v1 -= w1 * n * mu
+        av.position = (an.real, an.imag)
+        av.velocity = (v1.real, v1.imag)
 
     def _project_general(self, h: float, a: np.ndarray, lam: np.ndarray, damp: bool) -> None:
         """The whole polyline as one unilateral constraint, sum of lengths <= rest (module docstring)."""
@@ -640,6 +734,23 @@ class StraightRope(Rope):
     def points(self) -> np.ndarray:
         av = self.ctx.avatar.position
         return np.vstack(self._fixed_points() + [np.array((av.x, av.y))])
+
+    # (the base class's numpy versions of these two cost more than the rope's own step: a few points)
+    @property
+    def length(self) -> float:
+        pts = self._fixed_points()
+        av = self.ctx.avatar.position
+        return self._fixed_length() + math.hypot(av.x - pts[-1][0], av.y - pts[-1][1])
+
+    def fault(self) -> str | None:
+        av = self.ctx.avatar.position
+        pts = [(av.x, av.y)] + [(float(p[0]), float(p[1])) for p in self._fixed_points()]
+        if not all(math.isfinite(x) and math.isfinite(y) for x, y in pts):
+            return "non-finite rope state"
+        x0, y0, x1, y1 = self.ctx.bounds
+        if any(x < x0 or x > x1 or y < y0 or y > y1 for x, y in pts):
+            return "rope left the level"
+        return None
 
     def energy(self, gravity: float) -> float:
         av = self.ctx.avatar.position
