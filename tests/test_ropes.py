@@ -353,6 +353,42 @@ def test_full_newton_converges_with_a_compressed_segment():
     assert passes < 30 and np.isfinite(z).all()
 
 
+def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
+    # 100 points on 10 m: Gauss-Newton runs out of its 12 passes in most substeps. After three
+    # such projections in a row it gets 4 before full Newton takes over: fewer passes in all,
+    # the same rope (both converge to the same tolerance).
+    from rope_sim.core.ropes import chain, chain_solver
+
+    def run(adaptive):
+        monkeypatch.setattr(chain, "ADAPTIVE_SHARE", adaptive)
+        calls = {"gn": 0, "passes": 0}
+        orig = chain_solver._gauss_newton
+
+        def counted(*a, **k):
+            out = orig(*a, **k)
+            calls["gn"] += 1
+            calls["passes"] += out[2]
+            return out
+
+        monkeypatch.setattr(chain_solver, "_gauss_newton", counted)
+        world = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
+        stretch = 0.0
+        for _ in range(90):
+            world.step()
+            stretch = max(stretch, world.rope.length / world.rope.rest_length - 1.0)
+        p = world.rope.points()
+        monkeypatch.setattr(chain_solver, "_gauss_newton", orig)
+        return calls, p, stretch, world.rope._gn_passes
+
+    fixed, p0, s0, share0 = run(False)
+    adaptive, p1, s1, _ = run(True)
+    assert share0 == chain_solver.GAUSS_NEWTON_PASSES
+    assert adaptive["gn"] == fixed["gn"]  # the same substeps
+    assert adaptive["passes"] < 0.8 * fixed["passes"]
+    assert np.abs(p1 - p0).max() < 1e-3
+    assert abs(s1 - s0) < 1e-4
+
+
 def test_a_fast_fine_chain_takes_more_substeps_and_stays_stable():
     # 200 points on 10 m at 30 Hz: at the bottom of the swing the points move ~2.7-3.3 spacings
     # a substep at the default 2 substeps, where Newton stalled in the push-out rounds against the

@@ -42,6 +42,13 @@ MAX_SPACINGS_PER_SUBSTEP = 1.0  # a point moving farther in one substep makes th
 MAX_SUBSTEPS = 16  # ... but never more than this many per frame
 CALM_SUBSTEPS = 30  # converged projections in a row before restore_swing acts
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
+# A substep is about as hard as the one before it. Once Gauss-Newton has run out of its share
+# HARD_RUN projections in a row (full Newton finished them), it gets HARD_GN_PASSES until it
+# converges again: a 100- or 200-point swing 17-18 % faster a frame, shorter chains unchanged
+# (they need full Newton only now and then; a run of one cost 5-7 % there; measured side by side)
+HARD_RUN = 3
+HARD_GN_PASSES = 4
+ADAPTIVE_SHARE = True  # (False: always chain_solver.GAUSS_NEWTON_PASSES, for tests)
 
 
 # pymunk 7.4 never frees a Buffer's native arrays, so buffers are made once and reused: one read
@@ -176,6 +183,8 @@ class ChainRope(Rope):
         self._anchor_v0 = 0j  # anchor point velocity before space.step (dynamic anchor)
         self.anchor_tension = 0.0
         self._calm = 0  # substeps since the projection last ran out of passes
+        self._gn_passes = chain_solver.GAUSS_NEWTON_PASSES  # Gauss-Newton's share of the next projection
+        self._hard = 0  # projections in a row that full Newton finished
         self._reel_pending = 0.0  # rest length still to reel this frame (set_rest_length)
         self._reel_steps = 0
 
@@ -323,8 +332,19 @@ class ChainRope(Rope):
         start = self._x  # where this substep started
         first = True
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
+            share = self._gn_passes if first else chain_solver.GAUSS_NEWTON_PASSES
             xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol,
-                                                              exact=exact)
+                                                              exact=exact, gn_passes=share)
+            if ADAPTIVE_SHARE and first:  # (HARD_RUN)
+                # Only the first round, and any projection that did not converge (the settling
+                # one too) starts the count again: full Newton from a 4-pass iterate stalled in a
+                # 200-point chain at 30 Hz, where from a 12-pass one it converges
+                if self.passes >= iterations:
+                    self._hard = 0
+                elif not exact:  # (the settling projection is full Newton from the start)
+                    ran_out = self.passes > chain_solver.gauss_newton_share(iterations, share)
+                    self._hard = self._hard + 1 if ran_out else 0
+                self._gn_passes = HARD_GN_PASSES if self._hard >= HARD_RUN else chain_solver.GAUSS_NEWTON_PASSES
             if self.passes >= iterations:
                 self._calm = 0
             elif first:

@@ -178,7 +178,8 @@ _dgtsv = lapack.dgtsv
 
 def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray,
                     lam: np.ndarray, iterations: int, tol: float,
-                    unilateral: bool = False, exact: float = 0.0) -> tuple[np.ndarray, np.ndarray, int]:
+                    unilateral: bool = False, exact: float = 0.0,
+                    gn_passes: int = GAUSS_NEWTON_PASSES) -> tuple[np.ndarray, np.ndarray, int]:
     """Project node positions ``z`` onto the chain's length constraints (closest point).
 
     Positions are complex numbers x + iy (n+1,): half the numpy calls of an
@@ -189,8 +190,9 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     ``iterations`` Newton passes or once every segment's residual is below
     ``tol`` (metres). ``unilateral`` segments act only while stretched or
     carrying tension. ``exact`` > 0 (metres; two-sided chains): solve to the true closest
-    point, within that distance, by full Newton (a settling rope). Returns (z, active mask,
-    passes used).
+    point, within that distance, by full Newton (a settling rope). ``gn_passes``: Gauss-Newton
+    passes before full Newton (two-sided chains; see ``gauss_newton_share``). Returns (z,
+    active mask, passes used).
 
     No warm start from the previous substep's multipliers: applied along this substep's
     directions they move a light point at a kink by w·λ·(kink angle), centimetres to metres
@@ -198,7 +200,7 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     (measured: the default scene's rope tore out to its maximum length within 20 frames).
     """
     if not unilateral and len(rest) > 1:
-        return _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact)
+        return _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact, gn_passes)
     # one-sided segments (the straight rope), or a single segment: plain Gauss-Newton
     wa, wb, wm = w[:-1], w[1:], w[1:-1]
     diag0 = wa + wb + alpha_t
@@ -228,7 +230,16 @@ def project_closest(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.
     return z, active, iterations
 
 
-def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=0.0):
+def gauss_newton_share(iterations: int, gn_passes: int = GAUSS_NEWTON_PASSES) -> int:
+    """Gauss-Newton passes before full Newton takes over, of a budget of ``iterations``.
+
+    A small budget is shared: at most half of it goes to Gauss-Newton, so the quadratic full
+    Newton gets the rest (2 substeps x 10 passes left a rigid rope stretched by 1.9 %).
+    """
+    return min(gn_passes, max(2, iterations // 2))
+
+
+def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=0.0, gn_passes=GAUSS_NEWTON_PASSES):
     """``project_closest`` for a two-sided chain: the same passes with fewer numpy calls.
 
     (This loop is most of a substep's cost: every call saved is ~0.5 µs a pass.)
@@ -241,9 +252,7 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=0.0):
     z_pred = z
     z = z.copy()
     reaims = 1
-    # A small pass budget is shared: at most half of it goes to Gauss-Newton, so the quadratic
-    # full Newton gets the rest (2 substeps x 10 passes left a rigid rope stretched by 1.9 %)
-    switch = min(GAUSS_NEWTON_PASSES, max(2, iterations // 2))
+    switch = gauss_newton_share(iterations, gn_passes)
     if exact:
         # The closest point itself, by full Newton until the lengths and the closest point's
         # condition both hold. A Gauss-Newton result is off the closest point, and in a nearly
