@@ -389,6 +389,18 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
     assert abs(s1 - s0) < 1e-4
 
 
+def test_a_projection_converged_on_its_last_pass_keeps_the_swing():
+    # At 1/60 s substeps and 10 passes, 1.7 % of the projections converged on their last pass; they
+    # were counted as unconverged, and each paused the swing restoration for 30 substeps: the
+    # swing lost energy and its period came out 1.1 % short (2e-4 once they count as converged).
+    from rope_sim.bench import accuracy as A
+
+    world, xs, _ = swing("rigid", seconds=12.0, params={"physics.substeps": 1, "physics.iterations": 10,
+                                                        "rope.damping": 0.0})
+    period = scenes.measured_period(xs, world.dt)
+    assert abs(period / A.pendulum_reference("rigid", len(world.rope.rest)) - 1.0) < 1e-3
+
+
 def test_a_fast_fine_chain_takes_more_substeps_and_stays_stable():
     # 200 points on 10 m at 30 Hz: at the bottom of the swing the points move ~2.7-3.3 spacings
     # a substep at the default 2 substeps, where Newton stalled in the push-out rounds against the

@@ -183,6 +183,7 @@ class ChainRope(Rope):
         self._anchor_v0 = 0j  # anchor point velocity before space.step (dynamic anchor)
         self.anchor_tension = 0.0
         self._calm = 0  # substeps since the projection last ran out of passes
+        self._converged = True  # whether the last projection round reached the length tolerance
         self._gn_passes = chain_solver.GAUSS_NEWTON_PASSES  # Gauss-Newton's share of the next projection
         self._hard = 0  # projections in a row that full Newton finished
         self._reel_pending = 0.0  # rest length still to reel this frame (set_rest_length)
@@ -301,8 +302,7 @@ class ChainRope(Rope):
             held = w.copy()
             held[-1] = 0.0
             xh, lh = self._project(xp, held, alpha_t, h, v, exact)
-            converged = self.passes < int(self.ctx.params()["physics.iterations"])
-            if converged and float(lh.min()) >= 0.0 and self._feet_hold(xh, lh, grip, 1.0 / w[-1], h):
+            if self._converged and float(lh.min()) >= 0.0 and self._feet_hold(xh, lh, grip, 1.0 / w[-1], h):
                 xn, lam, w = xh, lh, held
         v_in0 = v[0]
         v = v + (xn - xp) / h
@@ -335,17 +335,21 @@ class ChainRope(Rope):
             share = self._gn_passes if first else chain_solver.GAUSS_NEWTON_PASSES
             xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol,
                                                               exact=exact, gn_passes=share)
+            # (a projection that converged on its last pass used the whole budget too: at 10 passes
+            # and 1/60 s substeps 1.7 % did, and each paused restore_swing; period error 1.1e-2)
+            self._converged = self.passes < iterations or chain_solver.lengths_converged(
+                xn, self.rest, alpha_t, lam, tol)
             if ADAPTIVE_SHARE and first:  # (HARD_RUN)
                 # Only the first round, and any projection that did not converge (the settling
                 # one too) starts the count again: full Newton from a 4-pass iterate stalled in a
                 # 200-point chain at 30 Hz, where from a 12-pass one it converges
-                if self.passes >= iterations:
+                if not self._converged:
                     self._hard = 0
                 elif not exact:  # (the settling projection is full Newton from the start)
                     ran_out = self.passes > chain_solver.gauss_newton_share(iterations, share)
                     self._hard = self._hard + 1 if ran_out else 0
                 self._gn_passes = HARD_GN_PASSES if self._hard >= HARD_RUN else chain_solver.GAUSS_NEWTON_PASSES
-            if self.passes >= iterations:
+            if not self._converged:
                 self._calm = 0
             elif first:
                 self._calm += 1

@@ -303,6 +303,11 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=0.0, gn_passe
     return z, np.ones(rest.shape, dtype=bool), iterations
 
 
+def lengths_converged(z: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray, lam: np.ndarray, tol: float) -> bool:
+    """Whether every segment of ``z`` is within ``tol`` of its length (rest + compliance · force)."""
+    return bool(np.abs(np.abs(z[1:] - z[:-1]) - rest - alpha_t * lam).max() < tol)
+
+
 _dpbsv = lapack.dpbsv
 _NO_BEND = 1e250  # 1/(geometric stiffness) of a segment without tension: no transverse coupling
 
