@@ -40,10 +40,7 @@ SETTLE_SPEED = 0.1
 SETTLE_ACCEL = 1e-5  # m/s²: the force (per unit mass) the settling projection may be off by
 MAX_SPACINGS_PER_SUBSTEP = 1.0  # a point moving farther in one substep makes the frame take more
 MAX_SUBSTEPS = 16  # ... but never more than this many per frame
-# converged projections in a row before restore_swing acts; it was 30, and at small budgets each
-# miss then paused it long enough to lose the swing (60 Hz x 1 x 10 passes, 60 s undamped: the
-# spring rope lost 48 % against 3.9 % at 5; the rigid period 2.0e-4 against 3.7e-5)
-CALM_SUBSTEPS = 5
+CALM_SUBSTEPS = 30  # converged projections in a row before restore_swing acts
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 # A substep is about as hard as the one before it. Once Gauss-Newton has run out of its share
 # HARD_RUN projections in a row (full Newton finished them), it gets HARD_GN_PASSES until it
@@ -357,8 +354,8 @@ class ChainRope(Rope):
             elif first:
                 self._calm += 1
             # Only while the projection keeps converging: turning a chain whose projection falls
-            # short feeds its error into the swing (measured in an earlier solver: an energy
-            # blow-up at 2 substeps x 10 passes of the stiff spring rope).
+            # short feeds its error into the swing (measured: an energy blow-up at 2 substeps x 10
+            # passes of the stiff spring rope, which without the turn just lost 56 % in 10 s).
             # (it turns the chain about node 0: not while the avatar end is pinned, w = 0, too)
             if first and self._static_anchor is not None and w[-1] > 0.0 and self._calm > CALM_SUBSTEPS:
                 m = np.concatenate(([0.0], 1.0 / w[1:]))  # interior points always have mass
