@@ -46,8 +46,8 @@ def test_hooke_positions_agree_with_scenes_hooke_stretch():
 @pytest.mark.parametrize("engine", ["ours", "seed-straight"])
 def test_wrap_case_measures_against_the_release_height(engine):
     # The reference is where the avatar was let go (25 - 6·cos 50° m), not where it is after the
-    # first frame: by then it has dropped g·sin²50°·dt²/2 = 8e-4 m at 60 Hz, which the case's
-    # error used to count as if the swing had lost it.
+    # first frame: by then it has dropped 1.2 mm at 60 Hz x 2 substeps (0.8-1.6 mm at 60 Hz),
+    # which the case's error used to count as if the swing had lost it.
     sim = accuracy.build("wrap", "straight", engine, (60, 2, 10))
     probe = accuracy._Probe("wrap", "straight", sim)
     release = scenes.ANCHOR[1] - 6.0 * math.cos(math.radians(50.0))

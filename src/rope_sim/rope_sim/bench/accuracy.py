@@ -209,7 +209,7 @@ class _Probe:
         self.every = every
         self.e0 = sim.energy() if case == "energy" else None
         # the release height: before the first frame (after it the avatar has already dropped
-        # g·sin²θ·dt²/2 along its arc, 8e-4 m at 60 Hz, which the first frame's sample counted)
+        # along its arc, 1.2 mm at 60 Hz x 2 substeps, which the first frame's sample counted)
         self.y_release = sim.end().imag if case == "wrap" else None
 
     def __call__(self, sim, f):

@@ -44,7 +44,7 @@ CALM_SUBSTEPS = 30  # converged projections in a row before restore_swing acts
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 # A substep is about as hard as the one before it. Once Gauss-Newton has run out of its share
 # HARD_RUN projections in a row (full Newton finished them), it gets HARD_GN_PASSES until it
-# converges again: a 100- or 200-point swing 17-18 % faster a frame, shorter chains unchanged
+# converges again: a 100- or 200-point swing 15-18 % faster a frame, shorter chains unchanged
 # (they need full Newton only now and then; a run of one cost 5-7 % there; measured side by side)
 HARD_RUN = 3
 HARD_GN_PASSES = 4

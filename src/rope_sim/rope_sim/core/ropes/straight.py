@@ -232,8 +232,8 @@ class StraightRope(Rope):
     def _fixed_points(self) -> list[np.ndarray]:
         return [self.anchor.world()] + [p.anchor.world() for p in self.pivots]
 
-    def _fixed_length(self) -> float:
-        pts = self._fixed_points()
+    def _fixed_length(self, pts: list[np.ndarray] | None = None) -> float:
+        pts = self._fixed_points() if pts is None else pts
         return float(sum(math.hypot(*(b - a)) for a, b in zip(pts[:-1], pts[1:])))
 
     def _last_point(self) -> np.ndarray:
@@ -740,7 +740,7 @@ class StraightRope(Rope):
     def length(self) -> float:
         pts = self._fixed_points()
         av = self.ctx.avatar.position
-        return self._fixed_length() + math.hypot(av.x - pts[-1][0], av.y - pts[-1][1])
+        return self._fixed_length(pts) + math.hypot(av.x - pts[-1][0], av.y - pts[-1][1])
 
     def fault(self) -> str | None:
         av = self.ctx.avatar.position
