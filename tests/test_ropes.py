@@ -357,10 +357,10 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
     # 100 points on 10 m: Gauss-Newton runs out of its 12 passes in most substeps. After three
     # such projections in a row it gets 4 before full Newton takes over: fewer passes in all,
     # the same rope (both converge to the same tolerance).
-    from rope_sim.core.ropes import chain, chain_solver
+    from rope_sim.core.ropes import chain_solver
+    from rope_sim.core.ropes.base import RopeOptions
 
     def run(adaptive):
-        monkeypatch.setattr(chain, "ADAPTIVE_SHARE", adaptive)
         calls = {"gn": 0, "passes": 0}
         orig = chain_solver._gauss_newton
 
@@ -372,6 +372,7 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
 
         monkeypatch.setattr(chain_solver, "_gauss_newton", counted)
         world = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
+        world.rope.ctx.options = RopeOptions(adaptive_share=adaptive)
         stretch = 0.0
         for _ in range(90):
             world.step()

@@ -250,7 +250,7 @@ class World:
         ctx = RopeContext(space=self.space, avatar=self.avatar.body, params=lambda: self._params,
                           corners=self.corners if kind == "straight" else None, blocks=self.block_set,
                           emit=self._emit, bounds=self.bounds, grip=self.avatar.grip,
-                          extra={"objects": self.objects})
+                          objects=self.objects)
         self.avatar.body.activate()
         if anchor.body.body_type == pymunk.Body.DYNAMIC:
             anchor.body.activate()  # a sleeping crate must feel the rope

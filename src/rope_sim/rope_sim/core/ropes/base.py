@@ -4,7 +4,7 @@ A rope lives between an anchor (a point fixed to a body: the level's static
 body, or a moving one) and the avatar's centre. The world calls, per substep:
 ``pre_substep(h)`` before ``space.step(h)`` (explicit forces) and
 ``post_substep(h)`` after it (constraint projection, wrapping). Reeling changes
-the rest length between frames. ``remove()`` takes every body, shape and
+the rest length over the next frame's substeps (Rope.set_rest_length). ``remove()`` takes every body, shape and
 constraint the rope added back out of the space.
 """
 from __future__ import annotations
@@ -52,6 +52,18 @@ class Anchor:
         return self.body.body_type == pymunk.Body.STATIC
 
 
+@dataclass(frozen=True)
+class RopeOptions:
+    """Switches that let a test compare a fast path with the reference it replaces; the defaults
+    are what the sim runs."""
+
+    # chain: after a run of hard projections Gauss-Newton hands over to full Newton sooner
+    # (False: always chain_solver.GAUSS_NEWTON_PASSES)
+    adaptive_share: bool = True
+    # straight: the projection from a static point in plain Python (False: the numpy solver's)
+    pinned_fast_path: bool = True
+
+
 @dataclass
 class RopeContext:
     """What a rope needs from the world, without depending on World itself."""
@@ -64,7 +76,8 @@ class RopeContext:
     emit: Callable[..., None] = lambda kind, **data: None  # world event sink
     bounds: tuple[float, float, float, float] = (-1e9, -1e9, 1e9, 1e9)  # x0, y0, x1, y1
     grip: Callable[[], float] = lambda: 0.0  # N the avatar's feet hold sideways now (0: airborne)
-    extra: dict = field(default_factory=dict)
+    objects: Any = None  # objects.LevelObjects of the level (the straight rope wraps its moving boxes)
+    options: RopeOptions = field(default_factory=RopeOptions)
 
 
 class Rope(ABC):
@@ -72,10 +85,12 @@ class Rope(ABC):
 
     kind: ClassVar[str]
 
-    def __init__(self, ctx: RopeContext, anchor: Anchor, rest_length: float):
+    def __init__(self, ctx: RopeContext, anchor: Anchor):
         self.ctx = ctx
         self.anchor = anchor
         self.tension = 0.0  # N, at the avatar end, from the last substep
+        self._reel_pending = 0.0  # rest length still to reel this frame (set_rest_length)
+        self._reel_steps = 0  # substeps left to reel it over
 
     # --- stepping -------------------------------------------------------------
     def pre_substep(self, h: float) -> None:
@@ -99,9 +114,27 @@ class Rope(ABC):
     def rest_length(self) -> float:
         """Total rest length from the anchor to the avatar, metres."""
 
-    @abstractmethod
     def set_rest_length(self, length: float) -> None:
-        """Reel to a new total rest length (already clamped by the world)."""
+        """Reel to a new total rest length (already clamped by the world) over the frame's
+        substeps, an equal share in each: a frame's worth of rope in one substep would jerk the
+        avatar (a tension spike of m·Δ/h² once the overshoot comes back)."""
+        self._reel_pending = self._reel_amount(length)
+        self._reel_steps = max(int(self.ctx.params()["physics.substeps"]), 1)
+
+    @abstractmethod
+    def _reel_amount(self, length: float) -> float:
+        """How much the rope's own rest length must change to reach total ``length``, metres."""
+
+    def _reel_share(self) -> float | None:
+        """This substep's share of the pending reel, metres (None: nothing to reel)."""
+        if self._reel_steps <= 0:
+            return None
+        d = self._reel_pending / self._reel_steps
+        self._reel_pending -= d
+        self._reel_steps -= 1
+        if self._reel_steps == 0:
+            self._reel_pending = 0.0  # the last share took it all: no rounding left over
+        return d
 
     def apply_params(self, params: Mapping[str, Any]) -> None:
         """Live parameter changes (stiffness, damping, gravity is the space's)."""

@@ -4,8 +4,8 @@ The interior points are pymunk bodies with circle shapes, so pymunk integrates
 gravity and resolves their contacts with blocks and level objects; after each
 substep the chain's lengths are projected exactly (chain_solver.project) and
 the velocities follow the corrected positions (position-based dynamics). The
-state crosses between pymunk and numpy through pymunk's batch API, one call
-each way per substep, so no Python loop runs over the points in the step.
+state crosses between pymunk and numpy in one batch call each way per substep
+(body_mirror.py).
 
 Spring rope: compliant segments, compliance = l / EA per segment (XPBD), plus
 implicit axial damping; or the prototype's explicit force law as reference.
@@ -24,13 +24,12 @@ from typing import Any, Mapping
 
 import numpy as np
 import pymunk
-import pymunk.batch as pb
 
 from . import chain_solver
 from .base import ROPE_FILTER, Anchor, Rope, RopeContext
+from .body_mirror import BodyMirror
 from .coupling import apply_correction, is_dynamic, point_inverse_mass
 
-_FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
 MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blown up
 # Below this avatar-end speed (m/s) the projection is solved to the exact closest point (full
@@ -44,103 +43,10 @@ CALM_SUBSTEPS = 30  # converged projections in a row before restore_swing acts
 CONTACT_ROUNDS = 3  # length projection / block push-out alternations per substep (push-out last)
 # A substep is about as hard as the one before it. Once Gauss-Newton has run out of its share
 # HARD_RUN projections in a row (full Newton finished them), it gets HARD_GN_PASSES until it
-# converges again: a 100- or 200-point swing 15-18 % faster a frame, shorter chains unchanged
-# (they need full Newton only now and then; a run of one cost 5-7 % there; measured side by side)
+# converges again: long chains need full Newton in most substeps, short ones only now and then.
 HARD_RUN = 3
 HARD_GN_PASSES = 4
-ADAPTIVE_SHARE = True  # (False: always chain_solver.GAUSS_NEWTON_PASSES, for tests)
 
-
-# pymunk 7.4 never frees a Buffer's native arrays, so buffers are made once and reused: one read
-# buffer for every mirror (the sim is single-threaded), one write buffer per body count.
-_READ = pb.Buffer()
-_WRITE: dict[int, tuple[np.ndarray, pb.Buffer]] = {}
-
-
-def _write_buffer(count: int) -> tuple[np.ndarray, pb.Buffer]:
-    """A (count + 1, 4) float array whose first ``count`` rows are bound to a pymunk Buffer, made
-    once per count (the extra row holds the rope's anchor, which is not one of pymunk's bodies)."""
-    entry = _WRITE.get(count)
-    if entry is None:
-        data = np.zeros((count + 1, 4))
-        out = pb.Buffer()
-        out.set_float_buf(data[:count].ravel())
-        entry = _WRITE[count] = (data, out)
-    return entry
-
-
-class BodyMirror:
-    """Reads and writes chosen bodies' positions and velocities in one batch call.
-
-    The state is kept as complex numbers: each (px, py, vx, vy) row viewed as two complex
-    values, so a read or a write is one fancy index each for positions and velocities. A
-    leading point that is not a pymunk body (the rope's anchor) is passed in and out alongside.
-
-    Keeps an index of where each chosen body sits in pymunk's native body order;
-    the index is rebuilt only when that order changes: the rope added or removed
-    points (choose()), or the space's body count changed (a body woke up or was
-    added). Nothing falls asleep while a rope exists (World._update_sleep).
-    """
-
-    def __init__(self, space: pymunk.Space):
-        self.space = space
-        self._read = _READ
-        self._ids_all: np.ndarray | None = None
-        self._want: np.ndarray = np.zeros(0, dtype=np.int64)
-        self._index: np.ndarray = np.zeros(0, dtype=np.intp)  # the anchor row first, then the bodies
-        self.data = np.zeros((1, 4))  # all bodies + the anchor row: px, py, vx, vy
-        self._cplx = self.data.view(complex)  # the same memory as (position, velocity) pairs
-        self._out: pb.Buffer | None = None
-
-    def choose(self, bodies: list[pymunk.Body]) -> None:
-        self._want = np.array([b.id for b in bodies], dtype=np.int64)
-        self._ids_all = None
-
-    def read(self, anchor_z: complex, anchor_v: complex) -> tuple[np.ndarray, np.ndarray]:
-        """Positions and velocities, as complex arrays x + iy: the anchor, then the chosen bodies."""
-        buf = self._read
-        buf.clear()
-        if self._ids_all is None:
-            self._reindex()
-        pb.get_space_bodies(self.space, _FIELDS, buf)
-        fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
-        if fresh.shape[0] != self._ids_all.shape[0]:
-            # a body was added or woke up elsewhere in the space: the native order changed
-            self._reindex()
-            buf.clear()
-            pb.get_space_bodies(self.space, _FIELDS, buf)
-            fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
-        count = fresh.shape[0]
-        if count + 1 != self.data.shape[0]:
-            self.data, self._out = _write_buffer(count)
-            self._cplx = self.data.view(complex)
-            self._index[0] = count
-        self.data[:count] = fresh
-        cp = self._cplx
-        cp[count, 0] = anchor_z
-        cp[count, 1] = anchor_v
-        idx = self._index
-        return cp[idx, 0], cp[idx, 1]
-
-    def _reindex(self) -> None:
-        """Find the chosen bodies in pymunk's native order (only after the order changed)."""
-        buf = self._read
-        buf.clear()
-        pb.get_space_bodies(self.space, pb.BodyFields.BODY_ID, buf)
-        ids = np.frombuffer(buf.int_buf(), dtype=np.int64).copy()
-        buf.clear()
-        self._ids_all = ids
-        where = {int(i): k for k, i in enumerate(ids)}
-        # A chosen body missing here would be asleep: nothing sleeps while a rope exists.
-        self._index = np.array([len(ids)] + [where[int(i)] for i in self._want], dtype=np.intp)
-        self._bodies = self._index[1:]
-
-    def write(self, z: np.ndarray, v: np.ndarray) -> None:
-        """Write back the bodies' rows of ``z``, ``v`` (as read: the anchor first, not written)."""
-        cp, idx = self._cplx, self._bodies
-        cp[idx, 0] = z[1:]
-        cp[idx, 1] = v[1:]
-        pb.set_space_bodies(self.space, _FIELDS, self._out)
 
 
 class ChainRope(Rope):
@@ -151,7 +57,7 @@ class ChainRope(Rope):
     compliant = True
 
     def __init__(self, ctx: RopeContext, anchor: Anchor, rest_length: float, params: Mapping[str, Any]):
-        super().__init__(ctx, anchor, rest_length)
+        super().__init__(ctx, anchor)
         spacing = float(params["rope.segment_length"])
         n = max(1, int(round(rest_length / spacing)))
         self.spacing = rest_length / n
@@ -186,8 +92,6 @@ class ChainRope(Rope):
         self._converged = True  # whether the last projection round reached the length tolerance
         self._gn_passes = chain_solver.GAUSS_NEWTON_PASSES  # Gauss-Newton's share of the next projection
         self._hard = 0  # projections in a row that full Newton finished
-        self._reel_pending = 0.0  # rest length still to reel this frame (set_rest_length)
-        self._reel_steps = 0
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -254,7 +158,9 @@ class ChainRope(Rope):
 
     # --- stepping -------------------------------------------------------------------
     def pre_substep(self, h: float) -> None:
-        self._reel_share()  # (adds or removes points: before pymunk steps them)
+        d = self._reel_share()  # (adds or removes points: before pymunk steps them)
+        if d is not None:
+            self._set_rest(float(self.rest.sum()) + d)
         if self._dynamic_anchor:
             va = self.anchor.velocity()
             self._anchor_v0 = complex(va[0], va[1])
@@ -297,8 +203,8 @@ class ChainRope(Rope):
             # to their grip. Project again with the avatar end fixed, and keep that if it
             # converged, no segment pushes (a straight two-sided chain would shove what is at
             # its other end) and the feet can take the pull. The projection moves the avatar
-            # after pymunk's contacts, so without this reeling in the playground's light crate
-            # dragged the avatar 0.09 m (spring) and 0.02 m (rigid) along the floor.
+            # after pymunk's contacts, so without this reeling in a light crate drags the
+            # standing avatar along the floor.
             held = w.copy()
             held[-1] = 0.0
             xh, lh = self._project(xp, held, alpha_t, h, v, exact)
@@ -335,14 +241,14 @@ class ChainRope(Rope):
             share = self._gn_passes if first else chain_solver.GAUSS_NEWTON_PASSES
             xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol,
                                                               exact=exact, gn_passes=share)
-            # (a projection that converged on its last pass used the whole budget too: at 10 passes
-            # and 1/60 s substeps 1.7 % did, and each paused restore_swing; period error 1.1e-2)
+            # (a projection that converged on its last pass used the whole budget too: it counts
+            # as converged, or it would pause restore_swing)
             self._converged = self.passes < iterations or chain_solver.lengths_converged(
                 xn, self.rest, alpha_t, lam, tol)
-            if ADAPTIVE_SHARE and first:  # (HARD_RUN)
+            if self.ctx.options.adaptive_share and first:  # (HARD_RUN)
                 # Only the first round, and any projection that did not converge (the settling
-                # one too) starts the count again: full Newton from a 4-pass iterate stalled in a
-                # 200-point chain at 30 Hz, where from a 12-pass one it converges
+                # one too) starts the count again: full Newton from the short share's iterate can
+                # stall where it converges from the long share's
                 if not self._converged:
                     self._hard = 0
                 elif not exact:  # (the settling projection is full Newton from the start)
@@ -354,8 +260,7 @@ class ChainRope(Rope):
             elif first:
                 self._calm += 1
             # Only while the projection keeps converging: turning a chain whose projection falls
-            # short feeds its error into the swing (measured: an energy blow-up at 2 substeps x 10
-            # passes of the stiff spring rope, which without the turn just lost 56 % in 10 s).
+            # short feeds its error into the swing (and can blow its energy up).
             # (it turns the chain about node 0: not while the avatar end is pinned, w = 0, too)
             if first and self._static_anchor is not None and w[-1] > 0.0 and self._calm > CALM_SUBSTEPS:
                 m = np.concatenate(([0.0], 1.0 / w[1:]))  # interior points always have mass
@@ -384,8 +289,8 @@ class ChainRope(Rope):
 
     def substeps_needed(self, dt: float) -> int:
         """Enough substeps that no point moves more than MAX_SPACINGS_PER_SUBSTEP spacings in one:
-        past that the projection's start is so far from its answer that Newton stalls (a
-        200-point, 10 m chain swinging at 8-10 m/s at 30 Hz x 2 substeps, 2.7-3.3 spacings a substep)."""
+        past that the projection's start is so far from its answer that Newton stalls (a fast,
+        fine chain at a low frame rate)."""
         speed = float(np.abs(self._v).max()) if self._v.size else 0.0
         need = speed * dt / (MAX_SPACINGS_PER_SUBSTEP * self.spacing)
         return int(min(math.ceil(need), MAX_SUBSTEPS)) if need > 1.0 else 1
@@ -410,23 +315,8 @@ class ChainRope(Rope):
     def rest_length(self) -> float:
         return float(self.rest.sum()) + self._reel_pending
 
-    def set_rest_length(self, length: float) -> None:
-        """Reel to ``length`` over the frame's substeps, an equal share before each one (as the
-        straight rope does): at once, a frame's worth of rope jerked the avatar (the length
-        jumped by rate/60 in one substep, then the overshoot came back as a tension spike of
-        m·Δ/h², which at 2 substeps tripped the winch's slip clutch every 4 frames)."""
-        self._reel_pending = float(length) - float(self.rest.sum())
-        self._reel_steps = max(int(self.ctx.params()["physics.substeps"]), 1)
-
-    def _reel_share(self) -> None:
-        if self._reel_steps <= 0:
-            return
-        d = self._reel_pending / self._reel_steps
-        self._reel_pending -= d
-        self._reel_steps -= 1
-        if self._reel_steps == 0:
-            self._reel_pending = 0.0
-        self._set_rest(float(self.rest.sum()) + d)
+    def _reel_amount(self, length: float) -> float:
+        return float(length) - float(self.rest.sum())
 
     def _set_rest(self, length: float) -> None:
         delta = length - self.rest.sum()

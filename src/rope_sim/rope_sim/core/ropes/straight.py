@@ -203,7 +203,7 @@ class StraightRope(Rope):
     kind = "straight"
 
     def __init__(self, ctx: RopeContext, anchor: Anchor, rest_length: float, params: Mapping[str, Any]):
-        super().__init__(ctx, anchor, rest_length)
+        super().__init__(ctx, anchor)
         self.pivots: list[Pivot] = []
         self._last_rest = max(float(rest_length), MIN_LAST)
         self._stiffness = float(params["rope.stiffness"])
@@ -212,10 +212,6 @@ class StraightRope(Rope):
         self._a0 = np.array((av.x, av.y))
         self._v_start = None
         self._start: np.ndarray | None = None  # avatar at the start of the substep, for SHAKE
-        # Reeling is spread over the next frame's substeps: a whole frame's change in one
-        # substep would kick the avatar radially at (reel speed x substeps) and slacken the rope.
-        self._reel_pending = 0.0
-        self._reel_steps = 0
         self._solid_dirs: dict[int, np.ndarray] = {}
         self.anchor_force = 0.0
         self.wraps = 0
@@ -223,7 +219,7 @@ class StraightRope(Rope):
         self.candidates = 0  # corners handed to the wrap test so far (from the index)
         self.sweeps = 0
         self.passes = 0
-        self._objects = ctx.extra.get("objects") if ctx.extra else None
+        self._objects = ctx.objects
         self._fixed_ref = 0.0  # fixed length the moving segment's rest length is measured against
         self._moving = not anchor.is_static  # a fixed point on a non-static body: general solve
         self._body_v0: list = []  # (body, v, w) of dynamic fixed bodies before space.step
@@ -456,11 +452,9 @@ class StraightRope(Rope):
         self._sweep(self._a0.copy(), a1)
         self._unwrap(a1)
         self._wrap_boxes(a1)
-        if self._reel_steps > 0:
-            d = self._reel_pending / self._reel_steps
+        d = self._reel_share()
+        if d is not None:
             self._last_rest = max(self._last_rest + d, MIN_LAST)
-            self._reel_pending -= d
-            self._reel_steps -= 1
         # SHAKE needs the segment's direction at the start of the substep: not known once the
         # segment starts at a new pivot (a wrap or unwrap this substep): closest point then
         self._start = self._a0 if self._last_anchor() is last_before else None
@@ -721,10 +715,8 @@ class StraightRope(Rope):
         """Rest length of the moving (elastic) segment, metres (including a reel in progress)."""
         return self._last_rest + self._reel_pending
 
-    def set_rest_length(self, length: float) -> None:
-        target = max(float(length) - self._fixed_length(), MIN_LAST)
-        self._reel_pending = target - self._last_rest
-        self._reel_steps = max(int(self.ctx.params()["physics.substeps"]), 1)
+    def _reel_amount(self, length: float) -> float:
+        return max(float(length) - self._fixed_length(), MIN_LAST) - self._last_rest
 
     def apply_params(self, params: Mapping[str, Any]) -> None:
         self._stiffness = float(params["rope.stiffness"])
