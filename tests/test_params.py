@@ -1,16 +1,12 @@
-"""The parameter table: one source of truth for ROS parameters, scenarios and the README."""
+"""The parameter table: one source of truth for ROS parameters, scenarios and the docs (docs/parameters.md,
+checked in test_docs.py)."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from rope_sim.core import params as P
-
-REPO = Path(__file__).resolve().parents[1]
 
 ISSUE_NAMES = ["gravity", "avatar.mass", "avatar.move_speed", "avatar.jump_speed", "rope.type",
                "rope.segment_length", "rope.min_length", "rope.max_length", "rope.mass", "rope.stiffness",
@@ -74,13 +70,6 @@ def test_table_renders_every_row():
     for spec in P.PARAMS:
         assert f"`{spec.name}`" in table
     assert "10 … 1000" in table  # physics.rate range
-
-
-def test_readme_is_built_from_the_table():
-    proc = subprocess.run([sys.executable, "-m", "rope_sim.tools.build_readme", "--check"],
-                          capture_output=True, text=True, cwd=REPO)
-    assert proc.returncode == 0, proc.stderr
-    assert P.markdown_table() in (REPO / "README.md").read_text()
 
 
 def test_every_float_range_is_finite():

@@ -1,0 +1,163 @@
+"""The README and the manual in docs/: generated parts are fresh, every relative link resolves.
+
+Cheap and offline: only files of this repository are read (web links are not followed).
+"""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import unicodedata
+from pathlib import Path
+from urllib.parse import unquote
+
+import pytest
+
+from rope_sim.core import params as P
+
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / "README.md"
+PAGES = sorted((REPO / "docs").rglob("*.md"))
+MARKDOWN = [README, *PAGES]
+README_MAX_LINES = 250  # a landing page; the manual is in docs/
+
+LINK = re.compile(r"!?\[(?:[^\]\[]|\[[^\]]*\])*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
+HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*#*\s*$")
+
+
+def _prose_lines(text: str):
+    """(line number, line) outside fenced code blocks, with inline code spans blanked."""
+    fence = None
+    for number, line in enumerate(text.splitlines(), 1):
+        stripped = line.lstrip()
+        if fence is None and (stripped.startswith("```") or stripped.startswith("~~~")):
+            fence = stripped[:3]
+            continue
+        if fence is not None:
+            if stripped.startswith(fence):
+                fence = None
+            continue
+        yield number, re.sub(r"`[^`]*`", lambda m: " " * len(m.group()), line)
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a heading: lower case, punctuation dropped, spaces to hyphens."""
+    text = re.sub(r"`([^`]*)`", r"\1", heading)
+    text = re.sub(r"\[([^\]]*)\]\([^)]*\)", r"\1", text)  # a link's text only
+    text = text.strip().lower()
+    out = []
+    for ch in text:
+        cat = unicodedata.category(ch)
+        if ch in "-_" or cat[0] in "LN" or cat == "Mn":
+            out.append(ch)
+        elif ch == " ":
+            out.append("-")
+    return "".join(out)
+
+
+def _headings_raw(path: Path):
+    fence = None
+    for line in path.read_text().splitlines():
+        s = line.lstrip()
+        if fence is None and s.startswith(("```", "~~~")):
+            fence = s[:3]
+            continue
+        if fence is not None:
+            if s.startswith(fence):
+                fence = None
+            continue
+        m = HEADING.match(line)
+        if m:
+            yield m.group(2)
+
+
+def anchors_of(path: Path) -> set[str]:
+    seen: dict[str, int] = {}
+    found = set()
+    for heading in _headings_raw(path):
+        slug = _slug(heading)
+        n = seen.get(slug, 0)
+        seen[slug] = n + 1
+        found.add(slug if n == 0 else f"{slug}-{n}")
+    return found
+
+
+def relative_links(path: Path):
+    for number, line in _prose_lines(path.read_text()):
+        for m in LINK.finditer(line):
+            target = m.group(1)
+            if re.match(r"^[a-z][a-z0-9+.-]*:", target, re.I):
+                continue  # http:, https:, mailto: ...
+            yield number, target
+
+
+def broken_links(path: Path) -> list[str]:
+    problems = []
+    for number, target in relative_links(path):
+        file_part, _, fragment = target.partition("#")
+        dest = path if not file_part else (path.parent / unquote(file_part)).resolve()
+        where = f"{path.relative_to(REPO)}:{number}: {target}"
+        if not dest.exists():
+            problems.append(f"{where}: no such file")
+            continue
+        if REPO not in dest.parents and dest != REPO:
+            problems.append(f"{where}: points outside the repository")
+            continue
+        if fragment:
+            if dest.suffix != ".md":
+                problems.append(f"{where}: an anchor into a file that is not Markdown")
+            elif unquote(fragment) not in anchors_of(dest):
+                problems.append(f"{where}: no heading with anchor #{fragment} in {dest.relative_to(REPO)}")
+    return problems
+
+
+@pytest.mark.parametrize("path", MARKDOWN, ids=lambda p: str(p.relative_to(REPO)))
+def test_every_relative_link_and_anchor_resolves(path):
+    assert broken_links(path) == []
+
+
+def test_the_link_check_catches_a_missing_file_and_a_missing_anchor(tmp_path, monkeypatch):
+    monkeypatch.setattr(sys.modules[__name__], "REPO", tmp_path)
+    (tmp_path / "b.md").write_text("# Title\n\n## Two words, `code`!\n\n## Two words, `code`!\n")
+    page = tmp_path / "a.md"
+    page.write_text("[ok](b.md#two-words-code) [dup](b.md#two-words-code-1) [web](https://x.org/y)\n"
+                    "`[code](nope.md)` [gone](nope.md) [bad](b.md#nope) [self](#here)\n\n"
+                    "```\n[fenced](nope.md)\n```\n\n## Here\n")
+    found = broken_links(page)
+    assert len(found) == 2, found
+    assert "nope.md: no such file" in found[0]
+    assert "#nope" in found[1]
+
+
+def test_slugs_follow_github():
+    assert _slug("The `sim` executable: ROS 2 interface") == "the-sim-executable-ros-2-interface"
+    assert _slug("Held keys in a terminal, and the trade-off of `key_timeout`") == \
+        "held-keys-in-a-terminal-and-the-trade-off-of-key_timeout"
+    assert _slug("For ROS 2 users: colcon, `ros2 run`, `ros2 launch`") == "for-ros-2-users-colcon-ros2-run-ros2-launch"
+
+
+def test_readme_is_a_landing_page_that_links_every_page():
+    text = README.read_text()
+    assert len(text.splitlines()) <= README_MAX_LINES
+    linked = {(README.parent / t.partition("#")[0]).resolve() for _, t in relative_links(README)}
+    missing = [str(p.relative_to(REPO)) for p in PAGES if p.resolve() not in linked]
+    assert missing == [], f"docs pages the README does not link: {missing}"
+
+
+def test_parameters_page_is_built_from_the_table():
+    proc = subprocess.run([sys.executable, "-m", "rope_sim.tools.build_docs", "--check"],
+                          capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    assert P.markdown_table() in (REPO / "docs" / "parameters.md").read_text()
+
+
+def test_stale_parameters_page_is_reported(tmp_path, monkeypatch):
+    from rope_sim.tools import build_docs
+
+    page = tmp_path / "parameters.md"
+    monkeypatch.setattr(build_docs, "PAGE", page)
+    monkeypatch.setattr(build_docs, "ROOT", tmp_path)
+    page.write_text(build_docs.build().replace("| `gravity` |", "| `gravitas` |"))
+    assert build_docs.main(["--check"]) == 1
+    assert build_docs.main([]) == 0
+    assert build_docs.main(["--check"]) == 0
