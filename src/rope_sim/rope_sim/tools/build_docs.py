@@ -23,8 +23,10 @@ src/rope_sim/rope_sim/core/params.py; edit the table (or this tool's header), no
 One table in `src/rope_sim/rope_sim/core/params.py` declares the ROS parameters (with their
 descriptors and ranges), validates scenario files and renders this page. Every row is a ROS
 parameter of exactly one node (the *node* column: set it with `ros2 param set /world gravity 3.7`
-or `-p gravity:=3.7` at start). Every row except those of the ROS nodes alone ({ros_only}) is
-also a key of a scenario's `params` (see [scenarios](scenarios.md)).
+or `-p gravity:=3.7` at start). The simulation's own rows are also the keys of a scenario's
+`params` ([scenarios](scenarios.md)); these belong to the ROS nodes alone:
+
+{ros_only}.
 
 *applies* says when a change takes effect:
 
