@@ -161,3 +161,25 @@ def test_stale_parameters_page_is_reported(tmp_path, monkeypatch):
     assert build_docs.main(["--check"]) == 1
     assert build_docs.main([]) == 0
     assert build_docs.main(["--check"]) == 0
+
+
+def test_the_readme_picture_shows_the_level_the_avatar_and_the_rope():
+    """The committed screenshot (tools/rerun_screenshot.py) is of the world view: level blocks, the
+    avatar and the straight rope are drawn in it, the avatar below the rope's anchor (upright)."""
+    import numpy as np
+    from PIL import Image
+
+    from rope_sim.adapters.rerun_log import AVATAR_COLOR, BLOCK_FILL, ROPE_COLORS
+
+    shot = REPO / "docs" / "images" / "rerun_view.png"
+    assert shot.name in README.read_text()
+    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    world = img[:, : int(img.shape[1] * 0.6)]  # the plots on the right use the same colours
+
+    def mask(rgb, tol=40):
+        return np.all(np.abs(world - np.array(rgb[:3])) <= tol, axis=-1)
+
+    rope, avatar, blocks = mask(ROPE_COLORS["straight"]), mask(AVATAR_COLOR), mask(BLOCK_FILL)
+    assert rope.sum() > 100 and avatar.sum() > 50
+    assert blocks.mean() > 0.05  # the level's walls, floor, ceiling and blocks
+    assert np.nonzero(avatar)[0].mean() > np.nonzero(rope)[0].min() + 50  # below the anchor
