@@ -363,7 +363,7 @@ def test_bad_object_in_a_tmx_file_names_the_file(tmp_path):
 
 
 def test_object_types_are_documented():
-    doc = (REPO / "docs" / "readme" / "objects.md").read_text(encoding="utf-8")
+    doc = (REPO / "docs" / "objects.md").read_text(encoding="utf-8")
     for t in OBJECT_TYPES:
         assert f"`{t}`" in doc
     for prop in ("mass", "friction", "speed", "dx", "dy", "surface_speed", "pivot_x", "pivot_y",
