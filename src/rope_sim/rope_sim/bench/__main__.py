@@ -115,6 +115,11 @@ def checks(results: dict, quick: bool) -> list[dict]:
                     out.append({"check": f"long run {r['frames']} frames, {r['engine']}, default cell",
                                 "value": r["mark"], "limit": "stable", "met": r["mark"] == "stable",
                                 "note": r["why"]})
+    sp = results.get("speed")
+    if sp:
+        from . import speed
+
+        out += speed.checks(sp["rows"])
     sc = results.get("scaling")
     if sc:
         g = sc["goal"]
@@ -145,7 +150,7 @@ def summary_markdown(info: dict, results: dict, check_rows: list[dict], quick: b
              "scaling runs): the machine is shared, noise only adds time. Costs are wall seconds per simulated "
              "second (s/s) or µs per 1/60 s step.", "", "## Goals and invariants", ""]
     lines.append(R.md_table(check_rows, ["check", "value", "limit", "met", "note"]))
-    for key in ("accuracy", "stability", "scaling"):
+    for key in ("accuracy", "stability", "scaling", "speed"):
         if key in results:
             lines += ["", f"## {key.capitalize()}", "", results[key]["markdown"]]
     return "\n".join(lines) + "\n"
@@ -153,17 +158,18 @@ def summary_markdown(info: dict, results: dict, check_rows: list[dict], quick: b
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rope_sim.bench", description=__doc__)
-    ap.add_argument("which", choices=("accuracy", "stability", "scaling", "all"))
-    ap.add_argument("--quick", action="store_true", help="a few cells of each, asserting the invariants (<1 min)")
-    ap.add_argument("--out", default=None, help="output folder (default: <repo>/bench/results)")
+    ap.add_argument("which", choices=("accuracy", "stability", "scaling", "speed", "all"))
+    ap.add_argument("--quick", action="store_true", help="a few cells of each, asserting the invariants")
+    ap.add_argument("--out", default=None,
+                    help="output folder (default: <repo>/bench/results, or <repo>/artifacts/bench-quick with --quick)")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     ap.add_argument("--long-frames", type=int, default=None, help="frames of the stability long runs (default 1e5)")
     args = ap.parse_args(argv)
-    out = R.results_dir(args.out)
+    out = R.results_dir(args.out, quick=args.quick)
     info = R.machine_info()
     t0 = time.perf_counter()
     results: dict = {}
-    which = ("accuracy", "stability", "scaling") if args.which == "all" else (args.which,)
+    which = ("accuracy", "stability", "scaling", "speed") if args.which == "all" else (args.which,)
     if "accuracy" in which:
         from . import accuracy
 
@@ -178,6 +184,10 @@ def main(argv=None) -> int:
         from . import scaling
 
         results["scaling"] = scaling.run(out, quick=args.quick, quiet=args.quiet)
+    if "speed" in which:
+        from . import speed
+
+        results["speed"] = speed.run(out, quick=args.quick, quiet=args.quiet)
     wall = time.perf_counter() - t0
     rows = checks(results, args.quick)
     suffix = "_quick" if args.quick else ""

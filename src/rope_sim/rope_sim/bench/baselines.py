@@ -39,24 +39,62 @@ G = 9.81
 # --------------------------------------------------------------------------------------------
 # our core
 class CoreSim:
-    """A rope_sim World (scenes.*) as a Sim."""
+    """A rope_sim World (scenes.*) as a Sim.
+
+    ``bare=True`` steps the World's own pymunk space and rope in the loop a bare-space baseline
+    runs (per substep: the rope's forces, ``space.step``, the rope's projection; per frame its
+    bookkeeping), without the World's per-frame glue (avatar control, reel, contact and event
+    checks), so its cost compares like with like with a chain of pymunk or Box2D joints.
+    Faults are then checked in ``check()``, outside the timed step, as World.step would.
+    """
 
     engine = "rope_sim"
 
-    def __init__(self, world, pinned_end: bool = False):
+    def __init__(self, world, pinned_end: bool = False, bare: bool = False):
         self.world = world
         self.dt = world.dt
         self.failed: str | None = None
         self.pinned_end = pinned_end
         self.bounds = world.bounds
+        self.bare = bare
+        self.substeps_taken = 0
 
-    def step(self) -> None:
-        self.world.step()
+    def step(self, hook=None) -> None:
+        """One frame; ``hook(k, h)`` (optional) is called before the first substep (k = 0, h = 0)
+        and after substep k of length h (the position-only energy's samples)."""
+        if not self.bare:
+            if hook is not None:
+                raise RuntimeError("a substep hook needs CoreSim(bare=True)")
+            self.world.step()
+            return
+        w = self.world
+        rope, space = w.rope, w.space
+        p = w.params
+        dt = self.dt
+        n = max(p["physics.substeps"], rope.substeps_needed(dt))
+        h = dt / n
+        self.substeps_taken += n
+        if hook is not None:
+            hook(0, 0.0)
+        for k in range(n):
+            rope.pre_substep(h)
+            space.step(h)
+            rope.post_substep(h)
+            if hook is not None:
+                hook(k + 1, h)
+        rope.post_frame(dt)
+        w.t += dt
+        w.steps += 1
 
     def check(self) -> str | None:
         """Fault check, called by the runner outside the timed step."""
         if self.failed:
             return self.failed
+        if self.bare and self.world.rope is not None:
+            reason = self.world.rope.fault()
+            if reason is not None:
+                self.failed = f"rope_fault: {reason}"
+                return self.failed
         for e in self.world.pop_events():
             if e["kind"] in ("rope_fault", "avatar_fault", "rope_snapped", "rope_released"):
                 self.failed = f"{e['kind']}: {e.get('reason', '')}".strip(": ")
@@ -75,6 +113,21 @@ class CoreSim:
 
     def energy(self) -> float:
         return self.world.energy()
+
+    def energy_model(self) -> tuple:
+        """(masses of points 1.., rest lengths of the segments, EA or inf) for position_energy."""
+        rope = self.world.rope
+        av = self.world.avatar.body.mass
+        if rope.kind == "straight":
+            n_seg = len(self.points()) - 1
+            rest = np.full(n_seg, np.nan)
+            rest[-1] = rope.rest_length - float(np.sum(np.abs(np.diff(self.points()[:-1]))))
+            masses = np.concatenate((np.zeros(n_seg - 1), [av]))
+            return masses, rest, float(self.world.params["rope.stiffness"])
+        rest = np.asarray(rope.rest, dtype=float)
+        masses = np.concatenate((np.full(len(rest) - 1, rope.node_mass), [av]))
+        ea = float(self.world.params["rope.stiffness"]) if rope.kind == "spring" else math.inf
+        return masses, rest, ea
 
     @property
     def rest_length(self) -> float:
@@ -139,6 +192,13 @@ class _ChainSim:
     def rest_length(self) -> float:
         return float(self.rest.sum())
 
+    def energy_model(self) -> tuple:
+        """(masses of points 1.., rest lengths, EA or inf) for position_energy; a fixed end weighs 0."""
+        m = self.masses.copy()
+        if self.end_fixed:
+            m[-1] = 0.0
+        return m, self.rest, self.stiffness if self.elastic else math.inf
+
     def energy(self) -> float:
         z, v = self.points()[1:], self.velocities()
         m = self.masses
@@ -188,10 +248,16 @@ class PymunkChain(_ChainSim):
             prev, prev_local = body, (0, 0)
         s.sleep_time_threshold = float("inf")
 
-    def step(self) -> None:
+    def step(self, hook=None) -> None:
         h, s = self.h, self.space
-        for _ in range(self.substeps):
+        if hook is None:
+            for _ in range(self.substeps):
+                s.step(h)
+            return
+        hook(0, 0.0)
+        for k in range(self.substeps):
             s.step(h)
+            hook(k + 1, h)
 
     def points(self) -> np.ndarray:
         return np.array([self.z0[0]] + [complex(b.position.x, b.position.y) for b in self.bodies])
@@ -243,10 +309,16 @@ class Box2DChain(_ChainSim):
             self.bodies.append(body)
             prev, w_prev = body, wi
 
-    def step(self) -> None:
+    def step(self, hook=None) -> None:
         h, w, vi, pi = self.h, self.b2, self.iterations, self.position_iterations
-        for _ in range(self.substeps):
+        if hook is None:
+            for _ in range(self.substeps):
+                w.Step(h, vi, pi)
+            return
+        hook(0, 0.0)
+        for k in range(self.substeps):
             w.Step(h, vi, pi)
+            hook(k + 1, h)
 
     def points(self) -> np.ndarray:
         return np.array([self.z0[0]] + [complex(b.position[0], b.position[1]) for b in self.bodies])
@@ -333,9 +405,13 @@ class SeedStraight:
                 out -= complex(dx, dy)
         return out / abs(out) if abs(out) > 0 else 0j
 
-    def step(self) -> None:
-        for _ in range(self.substeps):
+    def step(self, hook=None) -> None:
+        if hook is not None:
+            hook(0, 0.0)
+        for k in range(self.substeps):
             self.space.step(self.h)
+            if hook is not None:
+                hook(k + 1, self.h)
         a1 = self.end()
         p = self._last()
         # Wrap: the moving segment crosses a block -> a pivot at the first corner swept.
@@ -394,6 +470,13 @@ class SeedStraight:
     @property
     def rest_length(self) -> float:
         return self.total
+
+    def energy_model(self) -> tuple:
+        pts = self.points()
+        rest = np.full(len(pts) - 1, np.nan)
+        rest[-1] = self.spring.rest_length
+        masses = np.concatenate((np.zeros(len(pts) - 2), [self.mass]))
+        return masses, rest, self.EA
 
     def energy(self) -> float:
         v, z = self.body.velocity, self.end()

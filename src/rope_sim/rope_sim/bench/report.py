@@ -13,13 +13,17 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 
-def results_dir(path: str | os.PathLike | None = None) -> Path:
-    """bench/results/ at the repository root (or ``path``), created when missing."""
+def results_dir(path: str | os.PathLike | None = None, quick: bool = False) -> Path:
+    """bench/results/ at the repository root (or ``path``), created when missing.
+
+    A quick run defaults to the git-ignored artifacts/bench-quick/ instead: its few cells must not
+    replace the committed results of a full run.
+    """
     if path is None:
         here = Path(__file__).resolve()
         # <repo>/src/rope_sim/rope_sim/bench/report.py -> <repo>
         root = here.parents[4] if len(here.parents) > 4 and (here.parents[4] / "src").is_dir() else Path.cwd()
-        path = root / "bench" / "results"
+        path = root / "artifacts" / "bench-quick" if quick else root / "bench" / "results"
     p = Path(path)
     p.mkdir(parents=True, exist_ok=True)
     return p
