@@ -12,9 +12,14 @@ Cases (geometry shared with the tests through ``rope_sim.scenes``; damping 0 unl
   large-amplitude period 4·sqrt(L/g)·K(sin(θ0/2)), with L the equivalent length
   Σm r² / Σm r of the point masses (the avatar and the rope's lumped points on a straight rod;
   the 0.05 kg rope shortens it by 0.08 %). Spring rope at EA = 1e6 N (its elasticity changes
-  the period by ~3e-5, the floor of this reference for that model), straight rope at 1e8.
-- ``stretch``: the same runs; the largest relative stretch of the inextensible models (rigid,
-  straight at EA = 1e8), reference 0.
+  the period by ~3e-5, the floor of this reference for that model), straight rope at 1e8. Each
+  engine's straight rope is judged against its own model: ours and the seed's (one elastic line
+  of EA to the avatar) against the elastic pendulum of that EA (``elastic_pendulum``: the point
+  mass on a massless spring of stiffness EA/L, integrated by scipy to 1e-11), the PinJoint and
+  Box2D joints against the rigid pendulum.
+- ``stretch``: the same runs; the largest relative stretch of the inextensible models (rigid;
+  the joints standing in for the straight rope), reference 0; for the elastic straight ropes the
+  largest |stretch(t) − T(t)/EA| against the elastic pendulum's own strain at the same times.
 - ``hooke``: spring rope (EA 2e4) hanging, started on its exact static equilibrium
   (scenes.hooke_stretch, per segment); error = |mean stretch over 3 s − Hooke| / Hooke.
 - ``mode``: spring rope (EA 2e4) hanging, released at rest at its rest length: it oscillates
@@ -26,7 +31,11 @@ Cases (geometry shared with the tests through ``rope_sim.scenes``; damping 0 unl
   catenary solved with scipy; error = largest deviation of a point's mean position from it,
   relative to the sag. Spring (EA 2e4) and rigid models.
 - ``energy``: undamped 60° swing for 60 s (defaults, rope.damping 0); error = largest
-  |E(t) − E(0)| relative to the swing's energy M·g·L·(1 − cos θ0).
+  |E(t) − E(0)| relative to the swing's energy M·g·L·(1 − cos θ0). Energy is computed the same
+  way for every engine, from positions alone (``position_energy``: velocities by the central
+  difference of the positions one substep before and after, gravity and the elastic energy of
+  each segment from the positions), so no engine's position/velocity staggering counts as error;
+  E(0) is that of the release at rest.
 - ``wrap_height`` / ``wrap_length``: straight rope (EA 1e8, damping 0), released at 50° to the
   left of a peg (scenes.peg_pendulum): it wraps the peg, swings up, unwraps and swings back.
   Errors: largest |turning height − release height| / L, and largest |polyline length − L| / L.
@@ -39,6 +48,8 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+
+from functools import lru_cache
 
 from .. import scenes
 from . import baselines as B
@@ -103,6 +114,69 @@ def pendulum_reference(model: str, segments: int) -> float:
         r = L * np.arange(1, segments) / segments
         leq = (M * L * L + m * np.sum(r * r)) / (M * L + m * np.sum(r))
     return scenes.exact_period(leq, 9.81, THETA)
+
+
+ELASTIC_STRAIGHT = ("ours", "seed-straight")  # engines whose straight rope is an elastic line of EA
+
+
+@lru_cache(maxsize=4)
+def elastic_pendulum(length: float, mass: float, stiffness: float, angle_deg: float, seconds: float,
+                     gravity: float = 9.81):
+    """The elastic pendulum: a point mass on a massless spring (k = EA/L, rest L) from the anchor,
+    released at rest at ``angle_deg`` on its rest length. Returns (period, strain) with the period
+    the mean of the intervals between downward crossings of the vertical (the measure of
+    ``scenes.measured_period``) over ``seconds``, and strain(t) = r(t)/L − 1 (vectorised)."""
+    from scipy.integrate import solve_ivp
+
+    k = stiffness / length
+    th = math.radians(angle_deg)
+
+    def f(t, s):
+        x, y, vx, vy = s
+        r = math.hypot(x, y)
+        a = -k * (r - length) / (mass * r)
+        return (vx, vy, a * x, a * y - gravity)
+
+    def crossing(t, s):
+        return s[0]
+
+    crossing.direction = -1
+    sol = solve_ivp(f, (0.0, seconds), [length * math.sin(th), -length * math.cos(th), 0.0, 0.0], method="DOP853",
+                    rtol=1e-11, atol=1e-13, events=crossing, dense_output=True)
+    tc = sol.t_events[0]
+    period = float(np.mean(np.diff(tc))) if len(tc) > 1 else math.nan
+
+    def strain(t):
+        x, y = sol.sol(np.asarray(t, dtype=float))[:2]
+        return np.hypot(x, y) / length - 1.0
+
+    return period, strain
+
+
+def position_energy(prev, cur, nxt, h1: float, h2: float, masses, rest, stiffness: float,
+                    gravity: float = 9.81) -> float:
+    """Mechanical energy at the time of ``cur`` from positions alone (points as complex, anchor first).
+
+    ``prev`` and ``nxt`` are the points h1 before and h2 after; velocities are their second-order
+    central difference (the three-point formula, exact for a parabola also when h1 ≠ h2).
+    ``masses`` weigh points 1.. (0 for a fixed point); the elastic energy ½·EA/l·(|Δx| − l)² of
+    each segment of finite ``stiffness`` (rest l; NaN rests are fixed segments, e.g. wrapped
+    ones), none for an inextensible model (inf). Potential energy from y = 0.
+    """
+    prev, cur, nxt = (np.asarray(a, dtype=complex) for a in (prev, cur, nxt))
+    v = (h1 * h1 * (nxt - cur) + h2 * h2 * (cur - prev)) / (h1 * h2 * (h1 + h2))
+    m = np.asarray(masses, dtype=float)
+    e = float(np.sum(0.5 * m * np.abs(v[1:]) ** 2 + m * gravity * cur[1:].imag))
+    return e + _elastic(cur, rest, stiffness)
+
+
+def _elastic(points, rest, stiffness: float) -> float:
+    if not math.isfinite(stiffness):
+        return 0.0
+    rest = np.asarray(rest, dtype=float)
+    live = np.isfinite(rest)
+    s = np.abs(np.diff(points))[live] - rest[live]
+    return 0.5 * float(np.sum(stiffness / rest[live] * s * s))
 
 
 def hooke_positions(length, segments, avatar_mass, rope_mass, stiffness, gravity=9.81):
@@ -207,7 +281,14 @@ class _Probe:
         self.pts = None
         self.npts = 0
         self.every = every
-        self.e0 = sim.energy() if case == "energy" else None
+        self._sub: list = []  # (h, points) captured over a sampled frame and the next one's first substep
+        self._held = None  # (prev, cur, h1) of the last sampled frame, waiting for its next substep
+        if case == "energy":  # released at rest: E(0) is the positions' potential and elastic energy
+            masses, rest, ea = sim.energy_model()
+            z = sim.points()
+            self.e0 = float(np.sum(np.asarray(masses) * 9.81 * z[1:].imag)) + _elastic(z, rest, ea)
+        else:
+            self.e0 = None
         # the release height: before the first frame (after it the avatar has already dropped
         # along its arc, 1.2 mm at 60 Hz x 2 substeps, which the first frame's sample counted)
         self.y_release = sim.end().imag if case == "wrap" else None
@@ -227,8 +308,39 @@ class _Probe:
             p = sim.points()
             self.pts = p if self.pts is None else self.pts + p
             self.npts += 1
-        elif c == "energy" and f % self.every == 0:
-            self.energy.append(sim.energy())
+
+    def substep_hook(self, f: int):
+        """The runner's per-frame question: a hook to capture this frame's substeps, or None."""
+        if self.case != "energy" or f % self.every not in (0, 1):
+            return None
+        cap = self._sub
+        cap.clear()
+        sim = self.sim
+        start = f % self.every == 0
+
+        def hook(k, h):
+            if start or k <= 1:
+                cap.append((h, sim.points()))
+
+        if not start:
+            hook.after = self._finish
+        else:
+            hook.after = self._hold
+        return hook
+
+    def _hold(self) -> None:
+        (h1, prev), (_, cur) = self._sub[-2], self._sub[-1]
+        self._held = (prev, cur, self._sub[-1][0])
+
+    def _finish(self) -> None:
+        if self._held is None or len(self._sub) < 2:
+            return
+        prev, cur, h1 = self._held
+        h2, nxt = self._sub[1]
+        if len(prev) == len(cur) == len(nxt):  # (a wrap between the samples changes the points)
+            masses, rest, ea = self.sim.energy_model()
+            self.energy.append(position_energy(prev, cur, nxt, h1, h2, masses, rest, ea))
+        self._held = None
 
 
 def _core(case: str, model: str, s, explicit: bool = False):
@@ -287,7 +399,8 @@ def build(case: str, model: str, engine: str, s):
     """A Sim of ``engine`` for ``case`` / ``model`` at settings ``s``, plus its start positions."""
     if engine in ("ours", "explicit"):
         w = _core(case, model, s, explicit=engine == "explicit")
-        sim = B.CoreSim(w, pinned_end=case == "catenary")
+        # like with like: stepped in a bare loop, as the bare-space baselines are (CoreSim docs)
+        sim = B.CoreSim(w, pinned_end=case == "catenary", bare=True)
         sim.events = []
         if model != "straight" and case in ("hooke", "catenary"):
             z0, _ = _initial_state(case, model, w.rope.rest, w.rope.node_mass, w.params["rope.stiffness"])
@@ -322,12 +435,20 @@ def errors(case: str, model: str, engine: str, sim, probe: _Probe) -> dict:
     out: dict[str, Any] = {}
     if case == "period":
         n = 1 if model == "straight" else int(round(L / 0.25))
-        tref = pendulum_reference(model, n)
+        elastic = model == "straight" and engine in ELASTIC_STRAIGHT
+        if elastic:  # its own model: the elastic pendulum of its EA
+            tref, strain = elastic_pendulum(L, M, case_params(case, model)["rope.stiffness"], THETA,
+                                            CASES["period"].seconds)
+        else:
+            tref = pendulum_reference(model, n)
         T = scenes.measured_period(np.array(probe.x) - ANCHOR.real, sim.dt)
         out["error"] = abs(T / tref - 1.0) if math.isfinite(T) else math.inf
         out["value"], out["reference"] = T, tref
         if model in ("rigid", "straight"):
-            out["stretch"] = float(np.max(np.abs(probe.stretch)))
+            st = np.array(probe.stretch)
+            if elastic:  # stretch against T/EA: the elastic pendulum's strain at the same times
+                st = st - strain(sim.dt * np.arange(1, len(st) + 1))
+            out["stretch"] = float(np.max(np.abs(st)))
     elif case == "hooke":
         n = len(sim.world.rope.rest) if engine in ("ours", "explicit") else int(round(L / 0.25))
         ref = scenes.hooke_stretch(L, M, MR, 2e4, 9.81, n)
@@ -354,9 +475,10 @@ def errors(case: str, model: str, engine: str, sim, probe: _Probe) -> dict:
         out["value"], out["reference"] = float(np.max(np.abs(mean - ref))), sag
     elif case == "energy":
         e = np.array(probe.energy)
+        e0 = probe.e0
         scale = M * 9.81 * L * (1 - math.cos(math.radians(THETA)))
-        out["error"] = float(np.max(np.abs(e - e[0]))) / scale if len(e) else math.inf
-        out["value"], out["reference"] = float(e[-1] - e[0]) / scale if len(e) else math.nan, 0.0
+        out["error"] = float(np.max(np.abs(e - e0))) / scale if len(e) else math.inf
+        out["value"], out["reference"] = float(e[-1] - e0) / scale if len(e) else math.nan, 0.0
     elif case == "wrap":
         y = np.array(probe.y)
         y0 = probe.y_release

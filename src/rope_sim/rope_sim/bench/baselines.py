@@ -95,6 +95,9 @@ class CoreSim:
             if reason is not None:
                 self.failed = f"rope_fault: {reason}"
                 return self.failed
+            if _out_of(self.bounds, np.array([self.end()])):
+                self.failed = "a body left the level"
+                return self.failed
         for e in self.world.pop_events():
             if e["kind"] in ("rope_fault", "avatar_fault", "rope_snapped", "rope_released"):
                 self.failed = f"{e['kind']}: {e.get('reason', '')}".strip(": ")

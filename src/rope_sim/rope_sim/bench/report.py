@@ -79,7 +79,9 @@ def timed_run(sim, seconds: float, probe: Callable | None = None, chunk_frames: 
     The cost (wall seconds per simulated second) is the minimum over chunks of
     ``chunk_frames`` frames (default: one simulated second, at least 10 frames): the machine is
     shared, noise only ever adds time, so the fastest chunk is the best estimate of the work.
-    ``probe(sim, frame)`` is called after every frame, untimed.
+    ``probe(sim, frame)`` is called after every frame, untimed. A probe with a
+    ``substep_hook(frame)`` method may ask for a frame to be stepped with a per-substep hook
+    (``sim.step(hook)``, then ``hook.after()``); such frames are left out of the timing.
     """
     dt = sim.dt
     frames = int(round(seconds / dt))
@@ -87,19 +89,26 @@ def timed_run(sim, seconds: float, probe: Callable | None = None, chunk_frames: 
     chunk = max(1, min(chunk, frames))
     best = math.inf
     total = 0.0
-    acc, n_acc = 0.0, 0
+    acc, n_acc, timed = 0.0, 0, 0
     failed, fail_t = None, None
     pc = time.perf_counter
+    wants = getattr(probe, "substep_hook", None)
     for f in range(frames):
-        t0 = pc()
-        sim.step()
-        el = pc() - t0
-        total += el
-        acc += el
-        n_acc += 1
-        if n_acc == chunk:
-            best = min(best, acc / n_acc)
-            acc, n_acc = 0.0, 0
+        hook = wants(f) if wants is not None else None
+        if hook is not None:  # a frame the probe samples substep by substep: not timed
+            sim.step(hook)
+            hook.after()
+        else:
+            t0 = pc()
+            sim.step()
+            el = pc() - t0
+            total += el
+            acc += el
+            n_acc += 1
+            timed += 1
+            if n_acc == chunk:
+                best = min(best, acc / n_acc)
+                acc, n_acc = 0.0, 0
         if (f + 1) % check_every == 0 or f == frames - 1:
             failed = sim.check()
             if failed:
@@ -109,7 +118,7 @@ def timed_run(sim, seconds: float, probe: Callable | None = None, chunk_frames: 
         if probe is not None:
             probe(sim, f)
     if not math.isfinite(best):
-        best = (total / max(1, f + 1))
+        best = (total / max(1, timed))
     return Run(f + 1, best / dt, total, failed, fail_t)
 
 

@@ -39,8 +39,14 @@ def level_xml() -> str:
 
 
 def _domain() -> int:
-    """A ROS_DOMAIN_ID of this run's own (1..101, as the tests use; not 0, the machine's default)."""
-    return 1 + (os.getpid() * 13 + int(time.time())) % 101
+    """A ROS_DOMAIN_ID of this run's own: ROPE_SIM_BENCH_ROS_DOMAIN if set (the tests give theirs),
+    else one of 1..101 (valid for Fast DDS) other than 0, the machine's default, and the shell's."""
+    given = os.environ.get("ROPE_SIM_BENCH_ROS_DOMAIN", "").strip()
+    if given:
+        return int(given)
+    taken = os.environ.get("ROS_DOMAIN_ID", "")
+    d = 1 + (os.getpid() * 13 + int(time.time())) % 101
+    return d if str(d) != taken else 1 + d % 101
 
 
 class _Probe:
@@ -201,7 +207,8 @@ def _session(quick: bool, scratch: Path, params: dict, phases) -> list[dict]:
                     probe.hold()
                 probe.spin_for(settle)
             rows.append({"part": "sim", "case": f"{params.get('physics.rate', 60)} Hz {name}", "phase": name,
-                         "variant": ", ".join(f"{k} {v}" for k, v in params.items() if k != "level") or "defaults",
+                         "variant": ", ".join(f"{k} {'on' if k == 'record.path' else v}" for k, v in params.items()
+                                              if k != "level") or "defaults",
                          "rope_length": rope_len if name != "idle" else math.nan,
                          **_window(probe, proc, window, diags)})
     finally:
