@@ -259,7 +259,7 @@ CASES = {
     "wrap": Case("wrap", ("straight",), 8.0, 8.0, "max |turn height − release height| / L"),
 }
 # metrics derived from the same runs
-DERIVED = {"period": ("stretch", "max |length/rest − 1|", ("rigid", "straight")),
+DERIVED = {"period": ("stretch", "max |length/rest − 1 − its model's T/EA|", ("rigid", "straight")),
            "wrap": ("wrap_length", "max |polyline length − L| / L", ("straight",))}
 
 
