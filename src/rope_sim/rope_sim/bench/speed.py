@@ -269,10 +269,14 @@ def plot(out_dir, rows: list[dict]) -> None:
             continue
         sel = [r for r in c if r["variant"] == var]
         ax.plot([r["links"] for r in sel], [r["vs_pin"] for r in sel], "o-", label=var)
+    fine = [r for r in rows if r["part"] == "chains" and r["rate"] == FINE["rate"] and r["variant"] != "pymunk-pin"]
+    for i, r in enumerate(fine):
+        ax.plot([r["links"]], [r["vs_pin"]], "*", ms=9, color=f"C{i}",
+                label=f"{r['variant']}, 0.1 m links at {FINE['rate']} Hz" if i == 0 else None)
     ax.axhline(GOAL_CHAIN_RATIO, ls="--", lw=0.8, color="k")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("links (10 m chain, 60 Hz × 2)")
+    ax.set_xlabel("links (10 m chain at 60 Hz × 2; ★ the 12 m rope at 240 Hz × 2, same colours)")
     ax.set_ylabel("cost per frame / PinJoint chain's")
     ax.set_title("chains side by side (dashed: goal)", fontsize=9)
     ax.legend(fontsize=7)
