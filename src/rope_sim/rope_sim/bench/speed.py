@@ -148,12 +148,16 @@ def _start_once(env: dict, kinds) -> dict:
 def startup(quick: bool) -> list[dict]:
     """First start (empty NUMBA_CACHE_DIR), cached start (same dir), JIT off: import + warm-up."""
     kinds = ("spring",) if quick else KINDS
+    k = 1 if quick else 3  # the cached and JIT-off starts: best of k (the first start happens once)
     rows = []
     with tempfile.TemporaryDirectory(prefix="rope_sim_numba_") as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, ROPE_SIM_JIT="1")
-        for variant, e in (("first start (empty cache)", env), ("cached start", env),
-                           ("JIT off", dict(env, ROPE_SIM_JIT="0"))):
-            rows.append({"part": "startup", "case": "+".join(kinds), "variant": variant, **_start_once(e, kinds)})
+        rows.append({"part": "startup", "case": "+".join(kinds), "variant": "first start (empty cache)",
+                     **_start_once(env, kinds)})
+        for variant, e in (("cached start", env), ("JIT off", dict(env, ROPE_SIM_JIT="0"))):
+            runs = [_start_once(e, kinds) for _ in range(k)]
+            best = min(runs, key=lambda r: r["import_warm_s"])
+            rows.append({"part": "startup", "case": "+".join(kinds), "variant": variant, **best, "runs": k})
     off = rows[2]["import_warm_s"]
     for r in rows:
         r["over_jit_off_s"] = r["import_warm_s"] - off
@@ -192,15 +196,16 @@ def checks(rows: list[dict]) -> list[dict]:
         lim = GOAL_DEMO_RTF_RRD if r["variant"] == "with .rrd" else GOAL_DEMO_RTF
         out.append({"check": f"{r['case']} {r['variant']}: real-time factor", "value": r["rtf"], "limit": f">= {lim:g}",
                     "met": r["rtf"] >= lim, "timing": True})
+    for r in (r for r in rows if r["part"] == "chains" and r["variant"].endswith("(World)")):
+        if r["rate"] == FINE["rate"]:  # headless as users run it: inside the World
+            out.append({"check": f"0.1 m rope, 12 m, {r['case']}, {r['variant']}: real-time factor",
+                        "value": r["rtf"], "limit": f">= {GOAL_FINE_RTF:g}", "met": r["rtf"] >= GOAL_FINE_RTF,
+                        "timing": True})
     for r in (r for r in rows if r["part"] == "chains" and r["variant"].endswith("(bare)")):
         if r["rate"] == 60 and r["links"] in (50, 200):
             out.append({"check": f"{r['variant']} chain / PinJoint chain, {r['case']}", "value": r["vs_pin"],
                         "limit": f"<= {GOAL_CHAIN_RATIO:g}", "met": r["vs_pin"] <= GOAL_CHAIN_RATIO, "timing": True,
                         "note": f"{r['us_per_frame']:.3g} µs/frame, {r.get('mean_substeps', math.nan):.3g} substeps"})
-        if r["rate"] == FINE["rate"]:
-            out.append({"check": f"0.1 m rope, {r['links']} points, {r['case']}, {r['variant']}: real-time factor",
-                        "value": r["rtf"], "limit": f">= {GOAL_FINE_RTF:g}", "met": r["rtf"] >= GOAL_FINE_RTF,
-                        "timing": True})
     st = {r["variant"]: r for r in rows if r["part"] == "startup"}
     if st:
         first, cached = st["first start (empty cache)"], st["cached start"]
