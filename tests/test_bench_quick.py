@@ -199,6 +199,16 @@ def test_speed_room_level_has_the_slab_over_the_spawn(tmp_path):
     level = load_level(path)
     assert level.spawn[0] == pytest.approx(8.0, abs=0.01)
     assert level.solid[speed_sim.HOOK_ROW, 25] and not level.solid[speed_sim.HOOK_ROW - 1, 25]
+    high = load_level_text(tmp_path, speed_sim.level_xml(speed_sim.HOOK_ROW_FINE))
+    assert high.solid[speed_sim.HOOK_ROW_FINE, 25] and not high.solid[speed_sim.HOOK_ROW_FINE - 1, 25]
+
+
+def load_level_text(folder, text):
+    from rope_sim.core.level import load_level
+
+    path = folder / "level.tmx"
+    path.write_text(text)
+    return load_level(path)
 
 
 # --- the quick run ------------------------------------------------------------------------------
@@ -244,5 +254,6 @@ def test_quick_run_writes_results_outside_the_committed_ones_and_holds_the_invar
     assert set(sim) == {"60 Hz idle", "60 Hz hanging", "240 Hz swinging"}, set(sim)
     assert all(0 < float(r["cpu_share"]) for r in sim.values())
     assert 9.0 < float(sim["60 Hz hanging"]["rope_length"]) < 10.6  # hanging on about 10 m
+    assert 11.0 < float(sim["240 Hz swinging"]["rope_length"]) < 12.9  # about 120 points of 0.1 m
     summary = (out / "summary_quick.md").read_text()
     assert "Machine and date" in summary and "Goals and invariants" in summary and "### Speed" in summary

@@ -1,9 +1,10 @@
 """Speed of the ``sim`` node: its CPU share and achieved real-time factor over a window.
 
 The sim runs as a subprocess on the loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) on a
-ROS_DOMAIN_ID of its own, in a generated level: an open room with a slab 10.6 m above the spawn.
-A probe node fires the rope straight up at it (``/rope/fire``, aimed by ``/cmd_vel``), reels in
-until the avatar hangs 0.6 m off the floor on about 10 m of rope, and then only listens to
+ROS_DOMAIN_ID of its own, in a generated level: an open room with a slab 10.6 m above the spawn
+(12.8 m for the 0.1 m rope). A probe node fires the rope straight up at it (``/rope/fire``, aimed
+by ``/cmd_vel``), reels in until the avatar hangs 0.6 m off the floor on about 10 m (12 m) of
+rope, and then only listens to
 ``/diagnostics`` (the heavy topics have no subscriber). The CPU share is the process's user +
 system time (psutil) over the window's wall time; the real-time factor is the mean of the
 ``rtf`` the sim reports in ``/diagnostics`` during the window.
@@ -25,16 +26,17 @@ from . import report as R
 GOAL_IDLE, GOAL_HANGING = 0.06, 0.12  # share of one core at 60 Hz
 GOAL_SIM_RTF = 0.99  # the 0.1 m rope at 240 Hz with recording on
 HOOK_ROW = 36  # the slab's underside at 36 x 0.32 m = 11.52 m, 10.58 m above the avatar's centre
+HOOK_ROW_FINE = 43  # 13.76 m: 12.82 m of rope fired, about 12 m (120 points of 0.1 m) once reeled up
 LIFT = 0.6  # m the avatar is reeled up off the floor before it hangs
 SPAWN_Y = 0.94
 
 
-def level_xml() -> str:
+def level_xml(hook_row: int = HOOK_ROW) -> str:
     """The room: the default level's frame, walls, floor and ceiling, and one slab over the spawn."""
     from ..tools import make_default_level as L
 
     features = {k: L.FEATURES[k] for k in ("floor", "ceiling", "left_wall", "right_wall")}
-    features["hook"] = (20, HOOK_ROW, 30, HOOK_ROW + 2)  # x 6.4 .. 9.6 m, above the spawn (x = 8)
+    features["hook"] = (20, hook_row, 30, hook_row + 2)  # x 6.4 .. 9.6 m, above the spawn (x = 8)
     return L.tmx_xml(L.grid(features), L.spawn_xml(), 2)
 
 
@@ -219,13 +221,14 @@ def _session(quick: bool, scratch: Path, params: dict, phases) -> list[dict]:
 
 
 def run(quick: bool, scratch: Path) -> list[dict]:
-    level = scratch / "speed_room.tmx"
-    level.write_text(level_xml())
     from ..tools.make_default_level import TILE_IMAGE, render_png
 
+    level, high = scratch / "speed_room.tmx", scratch / "speed_room_high.tmx"
+    level.write_text(level_xml(HOOK_ROW))
+    high.write_text(level_xml(HOOK_ROW_FINE))
     (scratch / TILE_IMAGE).write_bytes(render_png())
     rows = _session(quick, scratch, {"level": str(level)}, ("idle", "hanging"))
-    fine = {"level": str(level), "physics.rate": 240, "rope.segment_length": 0.1,
+    fine = {"level": str(high), "rope.max_length": 13.0, "physics.rate": 240, "rope.segment_length": 0.1,
             "record.path": str(scratch / "speed_sim.rrd")}
     rows += _session(quick, scratch, fine, ("swinging",))
     return rows
@@ -242,7 +245,7 @@ def checks(rows: list[dict]) -> list[dict]:
                         "value": r["cpu_share"], "limit": f"<= {GOAL_HANGING:g}",
                         "met": r["cpu_share"] <= GOAL_HANGING, "timing": True})
         elif r["phase"] == "swinging":
-            out.append({"check": f"sim, 0.1 m rope ({r['rope_length']:.3g} m) at 240 Hz swinging, recording: "
+            out.append({"check": f"sim, {r['rope_length']:.3g} m rope of 0.1 m links at 240 Hz swinging, recording: "
                                  "achieved real-time factor", "value": r["rtf"], "limit": f">= {GOAL_SIM_RTF:g}",
                         "met": r["rtf"] >= GOAL_SIM_RTF, "timing": True,
                         "note": f"{100 * r['cpu_share']:.0f} % of a core"})
