@@ -165,22 +165,30 @@ def startup(quick: bool) -> list[dict]:
 
 
 # --------------------------------------------------------------------------------------------
+def _part(part: str, quick: bool, scratch: Path) -> list[dict]:
+    if part == "demos":
+        return demos(quick, scratch)
+    if part == "chains":
+        return chains(quick)
+    if part == "startup":
+        return startup(quick)
+    if part == "sim":
+        from . import speed_sim
+
+        return speed_sim.run(quick, scratch)
+    raise KeyError(part)
+
+
 def run(out_dir, quick: bool = False, quiet: bool = False, parts=("demos", "chains", "startup", "sim")) -> dict:
     rows: list[dict] = []
     how = warm_up()
     with tempfile.TemporaryDirectory(prefix="rope_sim_speed_") as tmp:
         scratch = Path(tmp)
         for part in R.progress(parts, "speed", quiet=quiet):
-            if part == "demos":
-                rows += demos(quick, scratch)
-            elif part == "chains":
-                rows += chains(quick)
-            elif part == "startup":
-                rows += startup(quick)
-            elif part == "sim":
-                from . import speed_sim
-
-                rows += speed_sim.run(quick, scratch)
+            try:
+                rows += _part(part, quick, scratch)
+            except Exception as e:  # one part failing (no ROS here, a sim that did not start) keeps the others
+                rows.append({"part": part, "case": "failed", "variant": f"{type(e).__name__}: {e}"[:2000]})
     R.write_csv(out_dir / "speed.csv", rows, ["part", "case", "variant", "rtf", "us_per_frame", "vs_pin",
                                                "vs_box2d", "import_warm_s", "process_s", "cpu_share"])
     plot(out_dir, rows)
@@ -191,7 +199,9 @@ def run(out_dir, quick: bool = False, quiet: bool = False, parts=("demos", "chai
 
 def checks(rows: list[dict]) -> list[dict]:
     """The issue's speed goals against this run (all timing: reported, not asserted, in --quick)."""
-    out = []
+    out = [{"check": f"speed part '{r['part']}' ran", "value": "failed", "limit": "ran", "met": False,
+            "note": r["variant"]} for r in rows if r.get("case") == "failed"]
+    rows = [r for r in rows if r.get("case") != "failed"]
     for r in (r for r in rows if r["part"] == "demos"):
         lim = GOAL_DEMO_RTF_RRD if r["variant"] == "with .rrd" else GOAL_DEMO_RTF
         out.append({"check": f"{r['case']} {r['variant']}: real-time factor", "value": r["rtf"], "limit": f">= {lim:g}",
@@ -223,6 +233,9 @@ def checks(rows: list[dict]) -> list[dict]:
 # --------------------------------------------------------------------------------------------
 def markdown(rows: list[dict], how: str) -> str:
     lines = [f"### Speed (kernels warmed first by {how})", ""]
+    for r in (r for r in rows if r.get("case") == "failed"):
+        lines += [f"Part `{r['part']}` failed: {r['variant']}", ""]
+    rows = [r for r in rows if r.get("case") != "failed"]
     d = [r for r in rows if r["part"] == "demos"]
     if d:
         table = {}
@@ -252,6 +265,7 @@ def markdown(rows: list[dict], how: str) -> str:
 
 
 def plot(out_dir, rows: list[dict]) -> None:
+    rows = [r for r in rows if r.get("case") != "failed"]
     plt = R.plt()
     fig, axes = plt.subplots(1, 4, figsize=(19, 4.4))
     ax = axes[0]
