@@ -181,6 +181,51 @@ def test_energy_case_is_sampled_from_positions_and_released_at_rest(engine):
     assert all(math.isfinite(e) for e in probe.energy)
 
 
+def test_energy_samples_of_a_known_trajectory_are_exact_to_second_order():
+    # a fake engine whose single point circles the anchor (no gravity term: y is exact anyway):
+    # the probe's samples, through the runner's substep hooks, give the energy to O(h²)
+    class Circling:
+        def __init__(self, substeps):
+            self.dt, self.n, self.t = 1 / 60, substeps, 0.0
+
+        def points(self):
+            return np.array([0j, 2.0 * np.exp(1j * 3.0 * self.t)])
+
+        def energy_model(self):
+            return [1.0], [2.0], math.inf
+
+        def step(self, hook=None):
+            h = self.dt / self.n
+            if hook:
+                hook(0, 0.0)
+            for k in range(self.n):
+                self.t += h
+                if hook:
+                    hook(k + 1, h)
+
+        def check(self):
+            return None
+
+    errs = []
+    for n in (2, 4):
+        sim = Circling(n)
+        probe = accuracy._Probe("energy", "rigid", sim, every=6)
+        report.timed_run(sim, 1.0, probe)
+        exact_ke = 0.5 * (2.0 * 3.0) ** 2
+        e = np.array(probe.energy) - 9.81 * np.array([2.0 * math.sin(3.0 * (f + 1) / 60) for f in range(0, 60, 6)])
+        assert len(e) == 10
+        errs.append(np.max(np.abs(e - exact_ke)))
+    assert errs[0] / errs[1] == pytest.approx(4.0, rel=0.02)
+
+
+def test_explicit_baseline_is_our_core_with_the_seed_force_law_in_the_same_bare_loop():
+    sim = accuracy.build("energy", "spring", "explicit", (240, 4, 10))
+    assert isinstance(sim, baselines.CoreSim) and sim.bare
+    assert sim.world.params["rope.spring_method"] == "explicit"
+    ours = accuracy.build("energy", "spring", "ours", (240, 4, 10))
+    assert ours.bare and ours.world.params["rope.spring_method"] != "explicit"
+
+
 def test_bare_core_sim_steps_the_same_physics_as_the_world():
     a = baselines.CoreSim(scenes.pendulum("rigid", 6.0, 60.0))
     b = baselines.CoreSim(scenes.pendulum("rigid", 6.0, 60.0), bare=True)

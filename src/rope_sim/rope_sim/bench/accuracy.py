@@ -280,7 +280,7 @@ class _Probe:
         self.t, self.y, self.x, self.stretch, self.energy, self.length = [], [], [], [], [], []
         self.pts = None
         self.npts = 0
-        self.every = every
+        self.every = max(every, 2) if case == "energy" else every  # (a sample spans two frames)
         self._sub: list = []  # (h, points) captured over a sampled frame and the next one's first substep
         self._held = None  # (prev, cur, h1) of the last sampled frame, waiting for its next substep
         if case == "energy":  # released at rest: E(0) is the positions' potential and elastic energy
@@ -310,7 +310,10 @@ class _Probe:
             self.npts += 1
 
     def substep_hook(self, f: int):
-        """The runner's per-frame question: a hook to capture this frame's substeps, or None."""
+        """The runner's per-frame question: a hook to capture this frame's substeps, or None.
+
+        Frame f ≡ 0 (mod every) keeps its last two substeps' points (t_f − h1 and t_f), frame
+        f + 1 its first (t_f + h2); then the energy at t_f is computed from the three."""
         if self.case != "energy" or f % self.every not in (0, 1):
             return None
         cap = self._sub
@@ -319,18 +322,19 @@ class _Probe:
         start = f % self.every == 0
 
         def hook(k, h):
-            if start or k <= 1:
+            if start:
+                cap.append((h, sim.points()))
+                if len(cap) > 2:
+                    del cap[0]
+            elif k <= 1:
                 cap.append((h, sim.points()))
 
-        if not start:
-            hook.after = self._finish
-        else:
-            hook.after = self._hold
+        hook.after = self._hold if start else self._finish
         return hook
 
     def _hold(self) -> None:
-        (h1, prev), (_, cur) = self._sub[-2], self._sub[-1]
-        self._held = (prev, cur, self._sub[-1][0])
+        (_, prev), (h1, cur) = self._sub
+        self._held = (prev, cur, h1)
 
     def _finish(self) -> None:
         if self._held is None or len(self._sub) < 2:
