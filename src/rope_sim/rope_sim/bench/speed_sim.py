@@ -55,6 +55,9 @@ class _Probe:
     """A small rclpy node on its own context: /cmd_vel repeats, Trigger calls, subscriptions."""
 
     def __init__(self, domain: int):
+        # this process joins the graph too: loopback only, whatever the shell says
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ.pop("ROS_STATIC_PEERS", None)
         import rclpy
         from geometry_msgs.msg import Twist
         from rclpy.context import Context
