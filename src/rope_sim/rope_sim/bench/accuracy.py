@@ -32,7 +32,7 @@ Cases (geometry shared with the tests through ``rope_sim.scenes``; damping 0 unl
   relative to the sag. Spring (EA 2e4) and rigid models.
 - ``energy``: undamped 60° swing for 60 s (defaults, rope.damping 0); error = largest
   |E(t) − E(0)| relative to the swing's energy M·g·L·(1 − cos θ0). Energy is computed the same
-  way for every engine, from positions alone (``position_energy``: velocities by the central
+  way for every engine, from positions alone (``energy.EnergySampler``: velocities by the central
   difference of the positions one substep before and after, gravity and the elastic energy of
   each segment from the positions), so no engine's position/velocity staggering counts as error;
   E(0) is that of the release at rest.
@@ -54,6 +54,7 @@ from functools import lru_cache
 from .. import scenes
 from . import baselines as B
 from . import report as R
+from .energy import EnergySampler, position_energy  # noqa: F401  (position_energy: the tests' entry)
 
 ANCHOR = complex(*scenes.ANCHOR)
 L, M, MR, THETA = 6.0, 5.0, 0.05, 60.0
@@ -151,32 +152,6 @@ def elastic_pendulum(length: float, mass: float, stiffness: float, angle_deg: fl
         return np.hypot(x, y) / length - 1.0
 
     return period, strain
-
-
-def position_energy(prev, cur, nxt, h1: float, h2: float, masses, rest, stiffness: float,
-                    gravity: float = 9.81) -> float:
-    """Mechanical energy at the time of ``cur`` from positions alone (points as complex, anchor first).
-
-    ``prev`` and ``nxt`` are the points h1 before and h2 after; velocities are their second-order
-    central difference (the three-point formula, exact for a parabola also when h1 ≠ h2).
-    ``masses`` weigh points 1.. (0 for a fixed point); the elastic energy ½·EA/l·(|Δx| − l)² of
-    each segment of finite ``stiffness`` (rest l; NaN rests are fixed segments, e.g. wrapped
-    ones), none for an inextensible model (inf). Potential energy from y = 0.
-    """
-    prev, cur, nxt = (np.asarray(a, dtype=complex) for a in (prev, cur, nxt))
-    v = (h1 * h1 * (nxt - cur) + h2 * h2 * (cur - prev)) / (h1 * h2 * (h1 + h2))
-    m = np.asarray(masses, dtype=float)
-    e = float(np.sum(0.5 * m * np.abs(v[1:]) ** 2 + m * gravity * cur[1:].imag))
-    return e + _elastic(cur, rest, stiffness)
-
-
-def _elastic(points, rest, stiffness: float) -> float:
-    if not math.isfinite(stiffness):
-        return 0.0
-    rest = np.asarray(rest, dtype=float)
-    live = np.isfinite(rest)
-    s = np.abs(np.diff(points))[live] - rest[live]
-    return 0.5 * float(np.sum(stiffness / rest[live] * s * s))
 
 
 def hooke_positions(length, segments, avatar_mass, rope_mass, stiffness, gravity=9.81):
@@ -280,15 +255,11 @@ class _Probe:
         self.t, self.y, self.x, self.stretch, self.energy, self.length = [], [], [], [], [], []
         self.pts = None
         self.npts = 0
-        self.every = max(every, 2) if case == "energy" else every  # (a sample spans two frames)
-        self._sub: list = []  # (h, points) captured over a sampled frame and the next one's first substep
-        self._held = None  # (prev, cur, h1) of the last sampled frame, waiting for its next substep
-        if case == "energy":  # released at rest: E(0) is the positions' potential and elastic energy
-            masses, rest, ea = sim.energy_model()
-            z = sim.points()
-            self.e0 = float(np.sum(np.asarray(masses) * 9.81 * z[1:].imag)) + _elastic(z, rest, ea)
-        else:
-            self.e0 = None
+        self.every = every
+        self.sampler = EnergySampler(sim, every) if case == "energy" else None
+        if self.sampler is not None:  # the sampler's list: the error reads probe.energy
+            self.energy = self.sampler.energy
+        self.e0 = self.sampler.e0 if self.sampler is not None else None
         # the release height: before the first frame (after it the avatar has already dropped
         # along its arc, 1.2 mm at 60 Hz x 2 substeps, which the first frame's sample counted)
         self.y_release = sim.end().imag if case == "wrap" else None
@@ -310,41 +281,8 @@ class _Probe:
             self.npts += 1
 
     def substep_hook(self, f: int):
-        """The runner's per-frame question: a hook to capture this frame's substeps, or None.
-
-        Frame f ≡ 0 (mod every) keeps its last two substeps' points (t_f − h1 and t_f), frame
-        f + 1 its first (t_f + h2); then the energy at t_f is computed from the three."""
-        if self.case != "energy" or f % self.every not in (0, 1):
-            return None
-        cap = self._sub
-        cap.clear()
-        sim = self.sim
-        start = f % self.every == 0
-
-        def hook(k, h):
-            if start:
-                cap.append((h, sim.points()))
-                if len(cap) > 2:
-                    del cap[0]
-            elif k <= 1:
-                cap.append((h, sim.points()))
-
-        hook.after = self._hold if start else self._finish
-        return hook
-
-    def _hold(self) -> None:
-        (_, prev), (h1, cur) = self._sub
-        self._held = (prev, cur, h1)
-
-    def _finish(self) -> None:
-        if self._held is None or len(self._sub) < 2:
-            return
-        prev, cur, h1 = self._held
-        h2, nxt = self._sub[1]
-        if len(prev) == len(cur) == len(nxt):  # (a wrap between the samples changes the points)
-            masses, rest, ea = self.sim.energy_model()
-            self.energy.append(position_energy(prev, cur, nxt, h1, h2, masses, rest, ea))
-        self._held = None
+        """Frames the energy case samples substep by substep (EnergySampler), else None."""
+        return self.sampler.substep_hook(f) if self.sampler is not None else None
 
 
 def _core(case: str, model: str, s, explicit: bool = False):
