@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rope_sim import scenes
-from rope_sim.bench import accuracy, baselines, main, report, speed_sim
+from rope_sim.bench import accuracy, baselines, energy, main, report, speed_sim
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -156,7 +156,7 @@ def test_position_energy_of_uniform_circular_motion_is_exact_to_second_order(spl
     for h in (1e-2, 5e-3, 2.5e-3):
         h1, h2 = h, h * split
         pts = [np.array([c, _circle(s)]) for s in (t - h1, t, t + h2)]
-        e = accuracy.position_energy(*pts, h1, h2, [m], [l], ea)
+        e = energy.position_energy(*pts, h1, h2, [m], [l], ea)
         errs.append(abs(e - exact))
     assert errs[0] < 1e-4 * exact
     assert errs[0] / errs[1] == pytest.approx(4.0, rel=0.05)
@@ -165,8 +165,8 @@ def test_position_energy_of_uniform_circular_motion_is_exact_to_second_order(spl
 
 def test_position_energy_of_an_inextensible_model_has_no_elastic_term():
     pts = [np.array([0j, 1.0 + 0j])] * 3  # at rest, 1 m right of the anchor, "stretched" by 0.5 m
-    assert accuracy.position_energy(*pts, 0.01, 0.01, [2.0], [0.5], math.inf) == pytest.approx(0.0, abs=1e-12)
-    assert accuracy.position_energy(*pts, 0.01, 0.01, [2.0], [0.5], 10.0) == pytest.approx(0.5 * 10 / 0.5 * 0.25)
+    assert energy.position_energy(*pts, 0.01, 0.01, [2.0], [0.5], math.inf) == pytest.approx(0.0, abs=1e-12)
+    assert energy.position_energy(*pts, 0.01, 0.01, [2.0], [0.5], 10.0) == pytest.approx(0.5 * 10 / 0.5 * 0.25)
 
 
 @pytest.mark.parametrize("engine", ["ours", "pymunk-pin"])

@@ -54,7 +54,7 @@ from functools import lru_cache
 from .. import scenes
 from . import baselines as B
 from . import report as R
-from .energy import EnergySampler, position_energy  # noqa: F401  (position_energy: the tests' entry)
+from .energy import EnergySampler
 
 ANCHOR = complex(*scenes.ANCHOR)
 L, M, MR, THETA = 6.0, 5.0, 0.05, 60.0
