@@ -12,9 +12,14 @@ Cases (geometry shared with the tests through ``rope_sim.scenes``; damping 0 unl
   large-amplitude period 4·sqrt(L/g)·K(sin(θ0/2)), with L the equivalent length
   Σm r² / Σm r of the point masses (the avatar and the rope's lumped points on a straight rod;
   the 0.05 kg rope shortens it by 0.08 %). Spring rope at EA = 1e6 N (its elasticity changes
-  the period by ~3e-5, the floor of this reference for that model), straight rope at 1e8.
-- ``stretch``: the same runs; the largest relative stretch of the inextensible models (rigid,
-  straight at EA = 1e8), reference 0.
+  the period by ~3e-5, the floor of this reference for that model), straight rope at 1e8. Each
+  engine's straight rope is judged against its own model: ours and the seed's (one elastic line
+  of EA to the avatar) against the elastic pendulum of that EA (``elastic_pendulum``: the point
+  mass on a massless spring of stiffness EA/L, integrated by scipy to 1e-11), the PinJoint and
+  Box2D joints against the rigid pendulum.
+- ``stretch``: the same runs; the largest relative stretch of the inextensible models (rigid;
+  the joints standing in for the straight rope), reference 0; for the elastic straight ropes the
+  largest |stretch(t) − T(t)/EA| against the elastic pendulum's own strain at the same times.
 - ``hooke``: spring rope (EA 2e4) hanging, started on its exact static equilibrium
   (scenes.hooke_stretch, per segment); error = |mean stretch over 3 s − Hooke| / Hooke.
 - ``mode``: spring rope (EA 2e4) hanging, released at rest at its rest length: it oscillates
@@ -26,7 +31,11 @@ Cases (geometry shared with the tests through ``rope_sim.scenes``; damping 0 unl
   catenary solved with scipy; error = largest deviation of a point's mean position from it,
   relative to the sag. Spring (EA 2e4) and rigid models.
 - ``energy``: undamped 60° swing for 60 s (defaults, rope.damping 0); error = largest
-  |E(t) − E(0)| relative to the swing's energy M·g·L·(1 − cos θ0).
+  |E(t) − E(0)| relative to the swing's energy M·g·L·(1 − cos θ0). Energy is computed the same
+  way for every engine, from positions alone (``energy.EnergySampler``: velocities by the central
+  difference of the positions one substep before and after, gravity and the elastic energy of
+  each segment from the positions), so no engine's position/velocity staggering counts as error;
+  E(0) is that of the release at rest.
 - ``wrap_height`` / ``wrap_length``: straight rope (EA 1e8, damping 0), released at 50° to the
   left of a peg (scenes.peg_pendulum): it wraps the peg, swings up, unwraps and swings back.
   Errors: largest |turning height − release height| / L, and largest |polyline length − L| / L.
@@ -40,9 +49,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from functools import lru_cache
+
 from .. import scenes
 from . import baselines as B
 from . import report as R
+from .energy import EnergySampler
 
 ANCHOR = complex(*scenes.ANCHOR)
 L, M, MR, THETA = 6.0, 5.0, 0.05, 60.0
@@ -103,6 +115,43 @@ def pendulum_reference(model: str, segments: int) -> float:
         r = L * np.arange(1, segments) / segments
         leq = (M * L * L + m * np.sum(r * r)) / (M * L + m * np.sum(r))
     return scenes.exact_period(leq, 9.81, THETA)
+
+
+ELASTIC_STRAIGHT = ("ours", "seed-straight")  # engines whose straight rope is an elastic line of EA
+
+
+@lru_cache(maxsize=4)
+def elastic_pendulum(length: float, mass: float, stiffness: float, angle_deg: float, seconds: float,
+                     gravity: float = 9.81):
+    """The elastic pendulum: a point mass on a massless spring (k = EA/L, rest L) from the anchor,
+    released at rest at ``angle_deg`` on its rest length. Returns (period, strain) with the period
+    the mean of the intervals between downward crossings of the vertical (the measure of
+    ``scenes.measured_period``) over ``seconds``, and strain(t) = r(t)/L − 1 (vectorised)."""
+    from scipy.integrate import solve_ivp
+
+    k = stiffness / length
+    th = math.radians(angle_deg)
+
+    def f(t, s):
+        x, y, vx, vy = s
+        r = math.hypot(x, y)
+        a = -k * (r - length) / (mass * r)
+        return (vx, vy, a * x, a * y - gravity)
+
+    def crossing(t, s):
+        return s[0]
+
+    crossing.direction = -1
+    sol = solve_ivp(f, (0.0, seconds), [length * math.sin(th), -length * math.cos(th), 0.0, 0.0], method="DOP853",
+                    rtol=1e-11, atol=1e-13, events=crossing, dense_output=True)
+    tc = sol.t_events[0]
+    period = float(np.mean(np.diff(tc))) if len(tc) > 1 else math.nan
+
+    def strain(t):
+        x, y = sol.sol(np.asarray(t, dtype=float))[:2]
+        return np.hypot(x, y) / length - 1.0
+
+    return period, strain
 
 
 def hooke_positions(length, segments, avatar_mass, rope_mass, stiffness, gravity=9.81):
@@ -185,7 +234,7 @@ CASES = {
     "wrap": Case("wrap", ("straight",), 8.0, 8.0, "max |turn height − release height| / L"),
 }
 # metrics derived from the same runs
-DERIVED = {"period": ("stretch", "max |length/rest − 1|", ("rigid", "straight")),
+DERIVED = {"period": ("stretch", "max |length/rest − 1 − its model's T/EA|", ("rigid", "straight")),
            "wrap": ("wrap_length", "max |polyline length − L| / L", ("straight",))}
 
 
@@ -207,7 +256,10 @@ class _Probe:
         self.pts = None
         self.npts = 0
         self.every = every
-        self.e0 = sim.energy() if case == "energy" else None
+        self.sampler = EnergySampler(sim, every) if case == "energy" else None
+        if self.sampler is not None:  # the sampler's list: the error reads probe.energy
+            self.energy = self.sampler.energy
+        self.e0 = self.sampler.e0 if self.sampler is not None else None
         # the release height: before the first frame (after it the avatar has already dropped
         # along its arc, 1.2 mm at 60 Hz x 2 substeps, which the first frame's sample counted)
         self.y_release = sim.end().imag if case == "wrap" else None
@@ -227,8 +279,10 @@ class _Probe:
             p = sim.points()
             self.pts = p if self.pts is None else self.pts + p
             self.npts += 1
-        elif c == "energy" and f % self.every == 0:
-            self.energy.append(sim.energy())
+
+    def substep_hook(self, f: int):
+        """Frames the energy case samples substep by substep (EnergySampler), else None."""
+        return self.sampler.substep_hook(f) if self.sampler is not None else None
 
 
 def _core(case: str, model: str, s, explicit: bool = False):
@@ -287,7 +341,8 @@ def build(case: str, model: str, engine: str, s):
     """A Sim of ``engine`` for ``case`` / ``model`` at settings ``s``, plus its start positions."""
     if engine in ("ours", "explicit"):
         w = _core(case, model, s, explicit=engine == "explicit")
-        sim = B.CoreSim(w, pinned_end=case == "catenary")
+        # like with like: stepped in a bare loop, as the bare-space baselines are (CoreSim docs)
+        sim = B.CoreSim(w, pinned_end=case == "catenary", bare=True)
         sim.events = []
         if model != "straight" and case in ("hooke", "catenary"):
             z0, _ = _initial_state(case, model, w.rope.rest, w.rope.node_mass, w.params["rope.stiffness"])
@@ -322,12 +377,20 @@ def errors(case: str, model: str, engine: str, sim, probe: _Probe) -> dict:
     out: dict[str, Any] = {}
     if case == "period":
         n = 1 if model == "straight" else int(round(L / 0.25))
-        tref = pendulum_reference(model, n)
+        elastic = model == "straight" and engine in ELASTIC_STRAIGHT
+        if elastic:  # its own model: the elastic pendulum of its EA
+            tref, strain = elastic_pendulum(L, M, case_params(case, model)["rope.stiffness"], THETA,
+                                            CASES["period"].seconds)
+        else:
+            tref = pendulum_reference(model, n)
         T = scenes.measured_period(np.array(probe.x) - ANCHOR.real, sim.dt)
         out["error"] = abs(T / tref - 1.0) if math.isfinite(T) else math.inf
         out["value"], out["reference"] = T, tref
         if model in ("rigid", "straight"):
-            out["stretch"] = float(np.max(np.abs(probe.stretch)))
+            st = np.array(probe.stretch)
+            if elastic:  # stretch against T/EA: the elastic pendulum's strain at the same times
+                st = st - strain(sim.dt * np.arange(1, len(st) + 1))
+            out["stretch"] = float(np.max(np.abs(st)))
     elif case == "hooke":
         n = len(sim.world.rope.rest) if engine in ("ours", "explicit") else int(round(L / 0.25))
         ref = scenes.hooke_stretch(L, M, MR, 2e4, 9.81, n)
@@ -354,9 +417,10 @@ def errors(case: str, model: str, engine: str, sim, probe: _Probe) -> dict:
         out["value"], out["reference"] = float(np.max(np.abs(mean - ref))), sag
     elif case == "energy":
         e = np.array(probe.energy)
+        e0 = probe.e0
         scale = M * 9.81 * L * (1 - math.cos(math.radians(THETA)))
-        out["error"] = float(np.max(np.abs(e - e[0]))) / scale if len(e) else math.inf
-        out["value"], out["reference"] = float(e[-1] - e[0]) / scale if len(e) else math.nan, 0.0
+        out["error"] = float(np.max(np.abs(e - e0))) / scale if len(e) else math.inf
+        out["value"], out["reference"] = float(e[-1] - e0) / scale if len(e) else math.nan, 0.0
     elif case == "wrap":
         y = np.array(probe.y)
         y0 = probe.y_release
