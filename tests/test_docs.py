@@ -183,3 +183,12 @@ def test_the_readme_picture_shows_the_level_the_avatar_and_the_rope():
     assert rope.sum() > 100 and avatar.sum() > 50
     assert blocks.mean() > 0.05  # the level's walls, floor, ceiling and blocks
     assert np.nonzero(avatar)[0].mean() > np.nonzero(rope)[0].min() + 50  # below the anchor
+
+
+def test_the_architecture_map_names_files_that_exist():
+    package = REPO / "src" / "rope_sim" / "rope_sim"
+    text = (REPO / "docs" / "architecture.md").read_text()
+    named = set(re.findall(r"(?<![\w/.])((?:[a-z_]+/)*[a-z_]+\.py)\b", text))
+    assert len(named) > 15  # the map names the files a frame passes
+    missing = sorted(n for n in named if not ((package / n).exists() or (REPO / n).exists()))
+    assert missing == [], f"docs/architecture.md names files that do not exist: {missing}"
