@@ -415,7 +415,8 @@ MALFORMED = {
     "absurd map": (tmx(map_attrs={"width": "1000000000", "height": "1000000000"}), "limit is 4096x4096"),
     "non-square tiles": (tmx(map_attrs={"tileheight": "8"}), "tiles must be square"),
     "zero tile size": (tmx(map_attrs={"tilewidth": "0", "tileheight": "0"}), "tile size must be positive"),
-    "infinite map": (tmx(map_attrs={"infinite": "1"}), "infinite maps are not supported"),
+    # Changed on purpose (issue 15): infinite maps load now; one whose layer is not in chunks is malformed.
+    "infinite map without chunks": (tmx(map_attrs={"infinite": "1"}), "of an infinite map has data outside chunks"),
     "isometric map": (tmx(map_attrs={"orientation": "isometric"}), "orientation 'isometric'"),
     "hexagonal map": (tmx(map_attrs={"orientation": "hexagonal"}), "orientation 'hexagonal'"),
     # the scale
@@ -439,7 +440,7 @@ MALFORMED = {
     "layer size mismatch": (tmx(layers=' <layer id="1" name="terrain" width="3" height="5">'
                                        '<data encoding="csv">0</data></layer>\n'),
                             "layer 'terrain' is 3x5 tiles but the map is 6x5"),
-    "layer offset": (tmx(layer_attrs='offsetx="4"'), "tile layers must not be offset"),
+    "layer offset": (tmx(layer_attrs='offsetx="4"'), "must not be offset"),
     "csv too short": (tmx(data=csv(",".join(["1"] * (N - 1)))), f"has {N - 1} tiles, expected {N}"),
     "csv too long": (tmx(data=csv(",".join(["1"] * (N + 6)))), f"has {N + 6} tiles, expected {N}"),
     "csv empty": (tmx(data=csv("")), f"has 0 tiles, expected {N}"),
@@ -447,8 +448,8 @@ MALFORMED = {
     "csv negative": (tmx(data=csv("-1" + ",0" * (N - 1))), "csv value #1 is not a 32-bit tile id"),
     "csv float": (tmx(data=csv("0,0,1.5" + ",0" * (N - 3))), "csv value #3 is not a 32-bit tile id"),
     "csv double comma": (tmx(data=csv("0,,1" + ",0" * (N - 3))), "csv value #2 is not a 32-bit tile id"),
-    "csv over 32 bits": (tmx(data=csv("4294967296" + ",0" * (N - 1))), "csv value #1 is not a 32-bit tile id"),
-    "csv huge number": (tmx(data=csv("0," + "9" * 30 + ",0" * (N - 2))), "csv value #2 is not a 32-bit"),
+    "csv over 32 bits": (tmx(data=csv("4294967296" + ",0" * (N - 1))), "data: tile #1 is not a 32-bit tile id"),
+    "csv huge number": (tmx(data=csv("0," + "9" * 30 + ",0" * (N - 2))), "data: tile #2 is not a 32-bit"),
     "csv plus sign": (tmx(data=csv("+1" + ",0" * (N - 1))), "csv value #1 is not a 32-bit tile id"),
     "csv space inside": (tmx(data=csv("0,1 1" + ",0" * (N - 2))), "csv value #2 is not a 32-bit tile id"),
     "csv arabic digit": (tmx(data=csv("\u0661" + ",0" * (N - 1))), "csv value #1 is not a 32-bit tile id"),
@@ -546,12 +547,12 @@ def test_mutated_maps_fail_only_with_specific_level_errors(tmp_path):
 
 
 def test_internal_failures_still_surface_as_level_error(tmp_path, monkeypatch):
-    import rope_sim.core.level as level_mod
+    import rope_sim.core.tiled_map as tiled_map
 
     def boom(*args, **kwargs):
         raise RuntimeError("kaput")
 
-    monkeypatch.setattr(level_mod, "_tile_layer", boom)
+    monkeypatch.setattr(tiled_map, "_tile_mask", boom)
     path = write(tmp_path, tmx())
     with pytest.raises(LevelError, match="unexpected RuntimeError while loading: kaput") as info:
         load_level(path)

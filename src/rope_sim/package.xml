@@ -36,6 +36,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pymunk-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
+  <!-- Tiled maps are read by pytiled-parser (pure Python; needs attrs and typing-extensions).
+       It has no rosdep key: install it with pip, pinned as in requirements.txt:
+       pip install pytiled-parser==2.2.9 attrs==26.1.0 typing-extensions==4.16.0 -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
