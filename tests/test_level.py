@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import base64
+import re
 import gzip
 import math
 import zlib
@@ -699,3 +700,293 @@ def test_corners_empty_level_has_shape_k_by_2():
     level = Level.from_grid(np.zeros((2, 2), dtype=bool), 1.0, (1.0, 1.0))
     c = level.corners()
     assert c.shape == (0, 2) and c.dtype == np.float64
+
+
+# ----------------------------------------------------------------------------------------------
+# Tiled's JSON format (.tmj/.json) and infinite maps (issue 15: both used to be refused)
+
+import json  # noqa: E402
+import xml.etree.ElementTree as ET  # noqa: E402
+
+THIRD_PARTY = FIXTURES / "third_party"
+
+
+def tmj(gids: np.ndarray = GIDS, *, encoding: str = "csv", compression: str = "", props=None,
+        layers: list | None = None, objects: list | None = None, infinite: bool = False,
+        map_fields: dict | None = None) -> str:
+    """The JSON twin of :func:`tmx`: what Tiled writes for the same map."""
+    rows, cols = gids.shape
+    if encoding == "csv":
+        data = [int(v) for v in gids.ravel()]
+    else:
+        blob = gids.astype("<u4").tobytes()
+        blob = zlib.compress(blob) if compression == "zlib" else gzip.compress(blob) if compression == "gzip" else blob
+        data = base64.b64encode(blob).decode()
+    tile_layer = {"type": "tilelayer", "id": 1, "name": "terrain", "width": cols, "height": rows, "x": 0, "y": 0,
+                  "opacity": 1, "visible": True, "data": data}
+    if encoding != "csv":
+        tile_layer.update(encoding="base64", compression=compression)
+    spawn = {"id": 1, "name": "spawn", "type": "", "x": 24, "y": 56, "width": 0, "height": 0, "rotation": 0,
+             "visible": True, "point": True}
+    doc = {"type": "map", "version": "1.10", "tiledversion": "1.10.2", "orientation": "orthogonal",
+           "renderorder": "right-down", "width": cols, "height": rows, "tilewidth": 16, "tileheight": 16,
+           "infinite": infinite, "nextlayerid": 3, "nextobjectid": 2,
+           "properties": props if props is not None else [{"name": "pixels_per_meter", "type": "float", "value": 16}],
+           "tilesets": [{"firstgid": 1, "source": "black.tsj"}],
+           "layers": (layers if layers is not None else [tile_layer]) +
+                     [{"type": "objectgroup", "id": 2, "name": "objects", "opacity": 1, "visible": True,
+                       "draworder": "topdown", "x": 0, "y": 0,
+                       "objects": objects if objects is not None else [spawn]}]}
+    doc.update(map_fields or {})
+    return json.dumps(doc, indent=1)
+
+
+def level_facts(level: Level) -> tuple:
+    return (level.width, level.height, level.tile_size, level.blocks, level.spawn, level.objects)
+
+
+@pytest.mark.parametrize("encoding, compression", [("csv", ""), ("base64", ""), ("base64", "zlib"), ("base64", "gzip")])
+@pytest.mark.parametrize("suffix", [".tmj", ".json"])
+def test_json_map_loads_like_its_tmx_twin(tmp_path, encoding, compression, suffix):
+    twin = load_level(write(tmp_path, tmx()))
+    level = load_level(write(tmp_path, tmj(encoding=encoding, compression=compression), name="map" + suffix))
+    assert level_facts(level) == level_facts(twin)
+    assert level.tile_count == int(((GIDS & 0x0FFFFFFF) != 0).sum())
+
+
+def test_json_objects_and_properties_load_like_tmx(tmp_path):
+    xml_objects = ('<object id="1" name="spawn" x="24" y="56"><point/></object>'
+                   '<object id="2" name="box" type="crate" x="16" y="16" width="16" height="8">'
+                   '<properties><property name="mass" type="float" value="2.5"/>'
+                   '<property name="n" type="int" value="3"/><property name="on" type="bool" value="true"/>'
+                   '<property name="note" value="hi"/></properties></object>'
+                   '<object id="3" name="path" x="32" y="48"><polyline points="0,0 16,0 16,-16"/></object>'
+                   '<object id="4" name="ring" class="zone" x="48" y="16" width="16" height="16"><ellipse/></object>')
+    json_objects = [
+        {"id": 1, "name": "spawn", "x": 24, "y": 56, "width": 0, "height": 0, "rotation": 0, "visible": True,
+         "point": True},
+        {"id": 2, "name": "box", "type": "crate", "x": 16, "y": 16, "width": 16, "height": 8, "rotation": 0,
+         "visible": True, "properties": [{"name": "mass", "type": "float", "value": 2.5},
+                                         {"name": "n", "type": "int", "value": 3},
+                                         {"name": "on", "type": "bool", "value": True},
+                                         {"name": "note", "type": "string", "value": "hi"}]},
+        {"id": 3, "name": "path", "x": 32, "y": 48, "width": 0, "height": 0, "rotation": 0, "visible": True,
+         "polyline": [{"x": 0, "y": 0}, {"x": 16, "y": 0}, {"x": 16, "y": -16}]},
+        {"id": 4, "name": "ring", "class": "zone", "x": 48, "y": 16, "width": 16, "height": 16, "rotation": 0,
+         "visible": True, "ellipse": True},
+    ]
+    twin = load_level(write(tmp_path, tmx(objects=xml_objects)))
+    level = load_level(write(tmp_path, tmj(objects=json_objects), name="map.tmj"))
+    assert level.objects == twin.objects and level.spawn == twin.spawn
+    box = {o.name: o for o in level.objects}["box"]
+    assert box.properties == {"mass": 2.5, "n": 3, "on": True, "note": "hi"} and type(box.properties["n"]) is int
+
+
+def chunked_tmx(chunks: dict, objects: str, encoding: str = "csv") -> str:
+    """An infinite map: ``chunks`` maps (x, y) in tiles to a top-down gid block."""
+    parts = []
+    for (x, y), block in chunks.items():
+        h, w = block.shape
+        attrs, text = encode(block, encoding, "zlib" if encoding == "base64" else None)
+        parts.append(f'<chunk x="{x}" y="{y}" width="{w}" height="{h}">{text}</chunk>')
+        data_attrs = attrs
+    layer = (f' <layer id="1" name="terrain" width="32" height="32">\n'
+             f'  <data {data_attrs}>{"".join(parts)}</data>\n </layer>\n')
+    return tmx(map_attrs={"infinite": "1", "width": "30", "height": "20"}, layers=layer, objects=objects)
+
+
+@pytest.mark.parametrize("encoding", ["csv", "base64"])
+def test_infinite_map_is_its_chunks_bounding_box(tmp_path, encoding):
+    rng = np.random.default_rng(3)
+    whole = (rng.random((8, 12)) < 0.3).astype(np.uint32)  # an 8 x 12 map in two rows of 4 x 4 chunks
+    whole[3, 5] = 0  # the spawn's cell
+    chunks = {(-8 + 4 * i, -4 + 4 * j): whole[4 * j:4 * j + 4, 4 * i:4 * i + 4] for i in range(3) for j in range(2)}
+    # Objects of an infinite map are in pixels from tile (0, 0); the map starts at tile (-8, -4).
+    spawn = '<object id="1" name="spawn" x="-40" y="-8"><point/></object>'
+    box = '<object id="2" name="box" type="crate" x="-128" y="-64" width="16" height="16"/>'
+    level = load_level(write(tmp_path, chunked_tmx(chunks, spawn + box, encoding)))
+    finite = load_level(write(tmp_path, tmx(whole, objects=spawn.replace('x="-40" y="-8"', 'x="88" y="56"')
+                                                       + box.replace('x="-128" y="-64"', 'x="0" y="0"')),
+                              name="finite.tmx"))
+    assert level_facts(level) == level_facts(finite)
+    np.testing.assert_array_equal(level.solid, (whole != 0)[::-1])
+
+
+def test_infinite_json_map_with_gaps_between_chunks(tmp_path):
+    block = np.ones((2, 2), dtype=np.uint32)
+    layer = {"type": "tilelayer", "id": 1, "name": "terrain", "width": 8, "height": 8, "startx": 0, "starty": 0,
+             "opacity": 1, "visible": True,
+             "chunks": [{"x": 0, "y": 4, "width": 2, "height": 2, "data": block.ravel().tolist()},
+                        {"x": 6, "y": 0, "width": 2, "height": 2, "data": block.ravel().tolist()}]}
+    spawn = [{"id": 1, "name": "spawn", "x": 40, "y": 40, "width": 0, "height": 0, "rotation": 0, "visible": True,
+              "point": True}]
+    level = load_level(write(tmp_path, tmj(layers=[layer], objects=spawn, infinite=True), name="inf.tmj"))
+    assert level.solid.shape == (6, 8)  # columns 0..8, rows 0..6 of the chunks' box
+    expected = np.zeros((6, 8), dtype=bool)
+    expected[0:2, 0:2] = True  # chunk (0, 4): Tiled's rows 4-5 are our rows 1-0
+    expected[4:6, 6:8] = True  # chunk (6, 0): the top right
+    np.testing.assert_array_equal(level.solid, expected)
+    assert level.spawn == (2.5, 6 - 2.5)
+
+
+# ----------------------------------------------------------------------------------------------
+# which tile layers collide: the boolean layer property 'solid'
+
+
+def layered_tmx(flags: dict, group_flag: str | None = None) -> str:
+    """Three tile layers, one distinct tile each (top-down row 1: columns 1, 2, 3); ``flags`` maps
+    a layer name to the text of its 'solid' property ('true', 'false' or absent)."""
+    def layer(i, name):
+        g = np.zeros_like(GIDS)
+        g[1, i] = 1
+        prop = (f'<properties><property name="solid" type="bool" value="{flags[name]}"/></properties>'
+                if name in flags else "")
+        attrs, text = encode(g, "csv")
+        return f' <layer id="{i}" name="{name}" width="6" height="5">{prop}<data {attrs}>{text}</data></layer>\n'
+    inner = layer(1, "platforms") + layer(2, "coins")
+    if group_flag is not None:
+        inner = (f' <group id="9" name="deco"><properties><property name="solid" type="bool" '
+                 f'value="{group_flag}"/></properties>{layer(3, "background")}</group>\n') + inner
+    else:
+        inner += layer(3, "background")
+    spawn = '<object id="1" name="spawn" x="24" y="56"><point/></object>'
+    return tmx(layers=inner, objects=spawn)
+
+
+def solid_columns(level: Level) -> list:
+    return sorted(int(c) for c in np.nonzero(level.solid[3])[0])  # Tiled's row 1 is our row 3
+
+
+@pytest.mark.parametrize("flags, columns", [
+    ({}, [1, 2, 3]),                                              # no property: every layer collides
+    ({"coins": "false", "background": "false"}, [1]),             # opt out: all but solid = false
+    ({"coins": "false"}, [1, 3]),
+    ({"platforms": "true"}, [1]),                                 # opt in: exactly the solid = true layers
+    ({"platforms": "true", "background": "true"}, [1, 3]),
+    ({"platforms": "true", "coins": "false"}, [1]),               # with any true, false changes nothing
+])
+def test_solid_layer_property_chooses_the_colliding_layers(tmp_path, flags, columns):
+    assert solid_columns(load_level(write(tmp_path, layered_tmx(flags)))) == columns
+
+
+def test_solid_property_of_a_group_applies_to_its_layers(tmp_path):
+    assert solid_columns(load_level(write(tmp_path, layered_tmx({}, group_flag="false")))) == [1, 2]
+    assert solid_columns(load_level(write(tmp_path, layered_tmx({"background": "true"}, group_flag="false")))) == [3]
+
+
+def test_solid_property_as_text_and_bad_values(tmp_path):
+    text_false = layered_tmx({"coins": "false"}).replace('type="bool" value="false"', 'value="false"')
+    assert solid_columns(load_level(write(tmp_path, text_false))) == [1, 3]
+    bad = layered_tmx({"coins": "false"}).replace('type="bool" value="false"', 'type="int" value="0"')
+    with pytest.raises(LevelError, match="layer 'coins' property 'solid' must be true or false"):
+        load_level(write(tmp_path, bad))
+
+
+def test_a_layer_that_does_not_collide_may_be_offset(tmp_path):
+    shifted = layered_tmx({"background": "false"}).replace('name="background"', 'name="background" offsetx="3"')
+    assert solid_columns(load_level(write(tmp_path, shifted))) == [1, 2]
+    with pytest.raises(LevelError, match="layer 'background' has a pixel offset"):
+        load_level(write(tmp_path, shifted.replace('value="false"', 'value="true"')))
+
+
+def test_json_layers_take_the_solid_property_too(tmp_path):
+    def layer(i, name, solid=None):
+        g = np.zeros_like(GIDS)
+        g[1, i] = 1
+        la = {"type": "tilelayer", "id": i, "name": name, "width": 6, "height": 5, "opacity": 1, "visible": True,
+              "data": g.ravel().tolist()}
+        if solid is not None:
+            la["properties"] = [{"name": "solid", "type": "bool", "value": solid}]
+        return la
+    doc = tmj(layers=[layer(1, "platforms"), layer(2, "coins", False), layer(3, "background", False)])
+    assert solid_columns(load_level(write(tmp_path, doc, name="m.tmj"))) == [1]
+    doc = tmj(layers=[layer(1, "platforms", True), layer(2, "coins"), layer(3, "background")])
+    assert solid_columns(load_level(write(tmp_path, doc, name="m.tmj"))) == [1]
+
+
+# ----------------------------------------------------------------------------------------------
+# malformed JSON and infinite maps: LevelError naming the file and the field
+
+MALFORMED_JSON = {
+    "not json": ("{ nope", "not valid XML or JSON"),
+    "a tileset": (json.dumps({"type": "tileset", "name": "t"}), "not a Tiled map"),
+    "a list": ("[1, 2]", "not a Tiled map"),
+    "missing width": (tmj(map_fields={"width": None}), "map field 'width' must be an integer"),
+    "huge map": (tmj(map_fields={"width": MAX_MAP_TILES + 1}), "limit is 4096x4096"),
+    "non-square tiles": (tmj(map_fields={"tileheight": 8}), "tiles must be square"),
+    "isometric": (tmj(map_fields={"orientation": "isometric"}), "orientation 'isometric' is not supported"),
+    "no pixels_per_meter": (tmj(props=[]), "map property 'pixels_per_meter' missing"),
+    "bad int property": (tmj(props=[{"name": "pixels_per_meter", "type": "int", "value": 1.5}]),
+                         "property 'pixels_per_meter': expected an integer"),
+    "csv too short": (tmj(layers=[{"type": "tilelayer", "name": "terrain", "width": 6, "height": 5,
+                                   "data": [0] * 29}]), "layer 'terrain' data has 29 tiles, expected 30"),
+    "csv float": (tmj(layers=[{"type": "tilelayer", "name": "terrain", "width": 6, "height": 5,
+                               "data": [0.5] + [0] * 29}]), "layer 'terrain' data: tile #1 is not a 32-bit tile id"),
+    "csv negative": (tmj(layers=[{"type": "tilelayer", "name": "terrain", "width": 6, "height": 5,
+                                  "data": [0, -3] + [0] * 28}]), "tile #2 is not a 32-bit tile id"),
+    "csv string": (tmj(layers=[{"type": "tilelayer", "name": "terrain", "width": 6, "height": 5,
+                                "data": "1,2,3"}]), "csv data must be a list of tile ids"),
+    "zlib bomb": (tmj(layers=[{"type": "tilelayer", "name": "terrain", "width": 6, "height": 5,
+                               "encoding": "base64", "compression": "zlib",
+                               "data": base64.b64encode(zlib.compress(bytes(10_000_000))).decode()}]),
+                  "layer 'terrain' data: zlib data decompresses to more than 120 bytes"),
+    "zstd": (tmj(layers=[{"type": "tilelayer", "name": "terrain", "width": 6, "height": 5,
+                          "encoding": "base64", "compression": "zstd", "data": "AAAA"}]),
+             "compression 'zstd' is not supported"),
+    "object x text": (tmj(objects=[{"id": 1, "name": "spawn", "x": "left", "y": 56, "point": True}]),
+                      "object 'spawn' (id 1) field 'x' must be a finite number"),
+    "object without points": (tmj(objects=[{"id": 1, "name": "spawn", "x": 24, "y": 56, "point": True},
+                                           {"id": 2, "name": "p", "x": 1, "y": 1, "polygon": [{"x": 0}]}]),
+                              "object 'p' (id 2) could not be read (KeyError"),
+    "template": (tmj(objects=[{"id": 1, "name": "spawn", "x": 24, "y": 56, "point": True},
+                              {"id": 2, "template": "crate.tj", "x": 1, "y": 1}]), "uses a template"),
+    "infinite without chunks": (tmj(infinite=True), "layer 'terrain' of an infinite map has no \"chunks\" list"),
+    "infinite huge chunk": (tmj(infinite=True, layers=[{"type": "tilelayer", "name": "terrain", "chunks": [
+        {"x": 0, "y": 0, "width": 16, "height": 16, "data": [0] * 256},
+        {"x": 5000, "y": 0, "width": 16, "height": 16, "data": [0] * 256}]}]),
+        "infinite map (its chunks' bounding box) is 5016x16 tiles; the limit is 4096x4096"),
+    "infinite chunk data short": (tmj(infinite=True, layers=[{"type": "tilelayer", "name": "terrain", "chunks": [
+        {"x": 0, "y": 0, "width": 16, "height": 16, "data": [0] * 255}]}]),
+        "layer 'terrain' chunk at (0, 0) has 255 tiles, expected 256"),
+}
+
+
+@pytest.mark.parametrize("content, problem", list(MALFORMED_JSON.values()), ids=list(MALFORMED_JSON))
+def test_malformed_json_maps_raise_level_error(tmp_path, content, problem):
+    path = write(tmp_path, content, name="broken_map.tmj")
+    with pytest.raises(LevelError) as info:
+        load_level(path)
+    assert type(info.value) is LevelError and info.value.path == str(path)
+    assert problem in info.value.problem, info.value.problem
+
+
+def test_infinite_tmx_chunk_caps(tmp_path):
+    far = {(0, 0): np.ones((4, 4), dtype=np.uint32), (MAX_MAP_TILES, 0): np.ones((4, 4), dtype=np.uint32)}
+    with pytest.raises(LevelError, match="bounding box\\) is 4100x4 tiles; the limit"):
+        load_level(write(tmp_path, chunked_tmx(far, SPAWN_POINT)))
+    bomb = chunked_tmx({(0, 0): np.ones((4, 4), dtype=np.uint32)}, SPAWN_POINT, "base64")
+    blob = base64.b64encode(zlib.compress(bytes(1_000_000))).decode()
+    bomb = re.sub(r'(<chunk [^>]*>)[^<]*(</chunk>)', lambda m: m.group(1) + blob + m.group(2), bomb)
+    with pytest.raises(LevelError, match="chunk at \\(0, 0\\): zlib data decompresses to more than 64 bytes"):
+        load_level(write(tmp_path, bomb))
+
+
+def test_file_size_is_checked_before_reading(tmp_path, monkeypatch):
+    import rope_sim.core.tiled_limits as limits
+
+    path = write(tmp_path, tmx())
+    monkeypatch.setattr(limits, "MAX_FILE_BYTES", 100)
+    with pytest.raises(LevelError, match="file is larger than"):
+        load_level(path)
+
+
+def test_the_library_sees_only_checked_data(tmp_path, monkeypatch):
+    # A declared absurd size and a zlib bomb never reach pytiled-parser.
+    import rope_sim.core.tiled_map as tiled_map
+
+    calls = []
+    monkeypatch.setattr(tiled_map, "_library", lambda *a: calls.append(a))
+    for content in (MALFORMED["absurd map"][0], MALFORMED["zlib bomb"][0]):
+        with pytest.raises(LevelError):
+            load_level(write(tmp_path, content))
+    assert calls == []
