@@ -990,3 +990,153 @@ def test_the_library_sees_only_checked_data(tmp_path, monkeypatch):
         with pytest.raises(LevelError):
             load_level(write(tmp_path, content))
     assert calls == []
+
+
+# ----------------------------------------------------------------------------------------------
+# maps other people made in Tiled (tests/data/levels/third_party/README.md: sources, licences)
+
+
+def tiles_of(layer: dict) -> np.ndarray:
+    """A JSON layer's non-empty cells (top-down), decoded here independently of the loader."""
+    raw = layer["data"]
+    if isinstance(raw, str):
+        blob = base64.b64decode(raw)
+        blob = zlib.decompress(blob) if layer.get("compression") == "zlib" else blob
+        raw = np.frombuffer(blob, dtype="<u4")
+    return ((np.asarray(raw, dtype=np.int64) & 0x0FFFFFFF) != 0).reshape(layer["height"], layer["width"])
+
+
+def make_json_level(doc: dict, ppm: float, spawn_px: tuple, solid: dict | None = None) -> str:
+    """The steps a Tiled map needs to be a rope_sim level (docs/readme/levels.md), on a JSON map."""
+    doc = json.loads(json.dumps(doc))
+    doc.setdefault("properties", []).append({"name": "pixels_per_meter", "type": "float", "value": ppm})
+    for layer in doc["layers"]:
+        if layer["name"] in (solid or {}):
+            layer.setdefault("properties", []).append({"name": "solid", "type": "bool", "value": solid[layer["name"]]})
+    doc["layers"].append({"type": "objectgroup", "name": "rope_sim", "opacity": 1, "visible": True,
+                          "draworder": "topdown", "objects": [
+                              {"id": 999, "name": "spawn", "x": spawn_px[0], "y": spawn_px[1], "width": 0,
+                               "height": 0, "rotation": 0, "visible": True, "point": True}]})
+    return json.dumps(doc)
+
+
+def make_tmx_level(text: str, ppm: float, spawn_px: tuple, drop_offsets: bool = False,
+                   solid: dict | None = None) -> str:
+    """The same steps on a TMX map."""
+    root = ET.fromstring(text)
+    props = root.find("properties")
+    if props is None:
+        props = ET.Element("properties")
+        root.insert(0, props)
+    ET.SubElement(props, "property", name="pixels_per_meter", type="float", value=str(ppm))
+    group = ET.SubElement(root, "objectgroup", id="99", name="rope_sim")
+    spawn = ET.SubElement(group, "object", id="999", name="spawn", x=str(spawn_px[0]), y=str(spawn_px[1]))
+    ET.SubElement(spawn, "point")
+    for layer in root.iter("layer"):
+        if layer.get("name") in (solid or {}):
+            lprops = layer.find("properties")
+            if lprops is None:
+                lprops = ET.SubElement(layer, "properties")
+            ET.SubElement(lprops, "property", name="solid", type="bool", value=str(solid[layer.get("name")]).lower())
+    if drop_offsets:
+        for layer in root.iter("layer"):
+            layer.attrib.pop("offsetx", None)
+            layer.attrib.pop("offsety", None)
+    return ET.tostring(root, encoding="unicode")
+
+
+ARCADE = THIRD_PARTY / "arcade"
+PYTILED = THIRD_PARTY / "pytiled_parser"
+
+
+@pytest.fixture(scope="module")
+def arcade_platformer() -> dict:
+    """Arcade's 'map2_level_1': a platformer with Platforms, Coins, Don't Touch, Foreground, Background."""
+    return json.loads((ARCADE / "map2_level_1.json").read_text(encoding="utf-8"))
+
+
+def test_published_maps_name_what_they_lack(tmp_path):
+    for path in (ARCADE / "map2_level_1.json", ARCADE / "level_1.json", PYTILED / "infinite_map.tmx",
+                 PYTILED / "infinite_map.json", PYTILED / "all_layer_types.tmx"):
+        with pytest.raises(LevelError, match="map property 'pixels_per_meter' missing") as info:
+            load_level(path)
+        assert info.value.path == str(path)
+    with pytest.raises(LevelError, match="map orientation 'hexagonal' is not supported"):
+        load_level(PYTILED / "hexagonal.tmx")
+
+
+def test_arcade_platformer_every_layer_collides_without_the_property(tmp_path, arcade_platformer):
+    path = write(tmp_path, make_json_level(arcade_platformer, 128, (192, 1728)), name="level.json")
+    level = load_level(path)
+    union = np.logical_or.reduce([tiles_of(la) for la in arcade_platformer["layers"]])
+    assert (level.width, level.height, level.tile_size) == (40.0, 17.0, 1.0)
+    np.testing.assert_array_equal(level.solid, union[::-1])
+    assert level.spawn == (1.5, 17 - 13.5)
+
+
+def test_arcade_platformer_with_platforms_solid_collides_only_there(tmp_path, arcade_platformer):
+    path = write(tmp_path, make_json_level(arcade_platformer, 128, (192, 1728), {"Platforms": True}), name="level.json")
+    level = load_level(path)
+    platforms = tiles_of(next(la for la in arcade_platformer["layers"] if la["name"] == "Platforms"))
+    np.testing.assert_array_equal(level.solid, platforms[::-1])
+    assert level.tile_count == 127  # the coins, hazards and scenery are not walls
+    assert_exact_cover(level)
+    # The same choice made the other way round: every decoration layer opts out.
+    deco = {la["name"]: False for la in arcade_platformer["layers"] if la["name"] != "Platforms"}
+    other = load_level(write(tmp_path, make_json_level(arcade_platformer, 128, (192, 1728), deco), name="b.json"))
+    assert other.blocks == level.blocks
+
+
+def test_arcade_platformer_plays(tmp_path, arcade_platformer):
+    from rope_sim.core.world import World
+
+    # Spawn on the floor under the platform of Tiled's row 9, columns 7-10 (1 m tiles).
+    path = write(tmp_path, make_json_level(arcade_platformer, 128, (1088, 1728), {"Platforms": True}), name="level.json")
+    world = World(load_level(path), {"rope.type": "rigid"})
+    world.step(30)
+    world.set_input(0, 1)
+    result = world.fire()
+    assert result.ok and result.anchor[1] == pytest.approx(17 - 10, abs=0.05)  # the platform's underside
+    world.step(120)
+    assert np.isfinite([world.avatar.body.position.x, world.avatar.body.position.y]).all()
+
+
+def test_arcade_map_with_an_external_tileset_needs_no_tileset_to_load(tmp_path):
+    doc = json.loads((ARCADE / "level_1.json").read_text(encoding="utf-8"))
+    assert doc["tilesets"] == [{"firstgid": 1, "source": "standard_tileset.json"}]
+    text = make_json_level(doc, 128, (64, 64), {"Platforms": True})
+    level = load_level(write(tmp_path, text, name="level_1.json"))  # tmp_path holds no tileset
+    np.testing.assert_array_equal(level.solid, tiles_of(doc["layers"][0])[::-1])
+
+
+@pytest.mark.parametrize("name", ["infinite_map.tmx", "infinite_map.json"])
+def test_pytiled_parser_infinite_map(tmp_path, name):
+    src = (PYTILED / name).read_text(encoding="utf-8")
+    if name.endswith(".tmx"):
+        text = make_tmx_level(src, 32, (16, 240))
+        fixed = make_tmx_level(src, 32, (16, 240), drop_offsets=True)
+    else:
+        doc = json.loads(src)
+        text = make_json_level(doc, 32, (16, 240))
+        for layer in doc["layers"]:
+            layer.pop("offsetx"), layer.pop("offsety")
+        fixed = make_json_level(doc, 32, (16, 240))
+    # Its one tile layer is drawn 163 px off the grid: as a wall it must be put on the grid first.
+    with pytest.raises(LevelError, match="layer 'Tile Layer 1' has a pixel offset \\(163.089"):
+        load_level(write(tmp_path, text, name=name))
+    level = load_level(write(tmp_path, fixed, name=name))
+    expected = np.zeros((8, 8), dtype=bool)
+    expected[:6, :] = True  # two 4 x 8 chunks, their top six rows full
+    np.testing.assert_array_equal(level.solid, expected[::-1])
+    assert (level.width, level.height, level.spawn) == (8.0, 8.0, (0.5, 0.5))
+
+
+def test_pytiled_parser_map_with_groups_image_layers_and_an_external_tsx(tmp_path):
+    src = (PYTILED / "all_layer_types.tmx").read_text(encoding="utf-8")
+    # Its one tile layer fills the map (no room for a spawn) and is offset: here it is scenery.
+    with pytest.raises(LevelError, match="spawn .* is inside a solid tile"):
+        load_level(write(tmp_path, make_tmx_level(src, 32, (16, 184), drop_offsets=True)))
+    level = load_level(write(tmp_path, make_tmx_level(src, 32, (16, 184), solid={"Tile Layer 1": False})))
+    assert level.tile_count == 0 and level.blocks == () and (level.width, level.height) == (8.0, 6.0)
+    (rect,) = level.objects  # the unnamed rectangle inside 'Group 1': decoration, kept
+    assert (rect.shape, rect.type, rect.name) == ("rect", "", "")
