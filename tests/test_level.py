@@ -1140,3 +1140,52 @@ def test_pytiled_parser_map_with_groups_image_layers_and_an_external_tsx(tmp_pat
     assert level.tile_count == 0 and level.blocks == () and (level.width, level.height) == (8.0, 6.0)
     (rect,) = level.objects  # the unnamed rectangle inside 'Group 1': decoration, kept
     assert (rect.shape, rect.type, rect.name) == ("rect", "", "")
+
+
+def test_mutated_json_maps_fail_only_with_specific_level_errors(tmp_path):
+    # Random edits of valid JSON maps (values replaced by other JSON types, keys dropped): each
+    # loads or raises a LevelError naming the problem, never the catch-all for unexpected errors.
+    import random
+
+    rng = random.Random(99)
+    chunk_layer = {"type": "tilelayer", "name": "terrain", "opacity": 1, "visible": True, "chunks": [
+        {"x": 0, "y": 0, "width": 6, "height": 5, "data": [int(v) for v in GIDS.ravel()]}]}
+    bases = [json.loads(tmj()), json.loads(tmj(encoding="base64", compression="zlib")),
+             json.loads(tmj(infinite=True, layers=[chunk_layer])),
+             json.loads((ARCADE / "level_1.json").read_text(encoding="utf-8"))]
+    junk = [None, True, -1, 0, 1.5, 1e300, "", "x", [], {}, [1, 2], {"a": 1}, 2 ** 40]
+
+    def nodes(value, out):
+        if isinstance(value, dict):
+            out.append(value)
+            for v in value.values():
+                nodes(v, out)
+        elif isinstance(value, list):
+            out.append(value)
+            for v in value:
+                nodes(v, out)
+        return out
+
+    path = tmp_path / "fuzzed.tmj"
+    outcomes = {"ok": 0, "error": 0}
+    for _ in range(400):
+        doc = json.loads(json.dumps(rng.choice(bases)))
+        for _ in range(rng.randint(1, 3)):
+            node = rng.choice(nodes(doc, []))
+            if isinstance(node, dict) and node:
+                key = rng.choice(list(node))
+                if rng.random() < 0.3:
+                    del node[key]
+                else:
+                    node[key] = json.loads(json.dumps(rng.choice(junk)))
+            elif isinstance(node, list) and node:
+                node[rng.randrange(len(node))] = json.loads(json.dumps(rng.choice(junk)))
+        path.write_text(json.dumps(doc), encoding="utf-8")
+        try:
+            load_level(path)
+            outcomes["ok"] += 1
+        except LevelError as err:
+            assert "unexpected" not in str(err), str(err)
+            assert str(path) in str(err)
+            outcomes["error"] += 1
+    assert outcomes["error"] > 100

@@ -102,7 +102,7 @@ def _walk(doc: Document, parent, ox: float = 0.0, oy: float = 0.0, solid: bool |
         children = [(kinds[c.tag], c, c.attrib) for c in parent if c.tag in kinds]
     else:
         kinds = {"tilelayer": "tile", "objectgroup": "objects", "group": "group"}
-        children = [(kinds[c.get("type")], c, c) for c in parent.get("layers", []) if c.get("type") in kinds]
+        children = [(kinds[c["type"]], c, c) for c in parent.get("layers", []) if str(c.get("type")) in kinds]
     for kind, raw, attrs in children:
         where = f"{_LABELS[kind]} '{attrs.get('name', '')}'"
         dx = _number(doc.path, attrs.get("offsetx", 0.0), f"{where} offsetx")
