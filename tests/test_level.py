@@ -812,6 +812,17 @@ def test_infinite_map_is_its_chunks_bounding_box(tmp_path, encoding):
     np.testing.assert_array_equal(level.solid, (whole != 0)[::-1])
 
 
+def test_infinite_map_with_an_empty_layer(tmp_path):
+    # Tiled saves an infinite layer without tiles as a <data> element without chunks.
+    block = np.zeros((4, 3), dtype=np.uint32)
+    block[2:, :] = 1
+    text = chunked_tmx({(0, 0): block}, '<object id="1" name="spawn" x="8" y="8"><point/></object>')
+    text = text.replace(' <layer id="1"', ' <layer id="5" name="empty" width="0" height="0"><data encoding="csv"/>'
+                                          '</layer>\n <layer id="1"')
+    level = load_level(write(tmp_path, text))
+    assert level.solid.shape == (4, 3) and level.tile_count == 6 and level.spawn == (0.5, 3.5)
+
+
 def test_infinite_json_map_with_gaps_between_chunks(tmp_path):
     block = np.ones((2, 2), dtype=np.uint32)
     layer = {"type": "tilelayer", "id": 1, "name": "terrain", "width": 8, "height": 8, "startx": 0, "starty": 0,
