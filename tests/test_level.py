@@ -1200,3 +1200,22 @@ def test_mutated_json_maps_fail_only_with_specific_level_errors(tmp_path):
             assert str(path) in str(err)
             outcomes["error"] += 1
     assert outcomes["error"] > 100
+
+
+def test_a_broken_scenery_layer_is_still_a_broken_map(tmp_path):
+    text = layered_tmx({"coins": "false"})
+    broken = re.sub(r'(name="coins".*?<data encoding="csv">)([^<]*)', lambda m: m.group(1) + "1,2,3", text, flags=re.S)
+    with pytest.raises(LevelError, match="layer 'coins' data has 3 tiles, expected 30"):
+        load_level(write(tmp_path, broken))
+
+
+def test_the_core_reads_maps_without_ros_rerun_or_a_graphics_library():
+    import subprocess
+    import sys
+
+    code = ("import sys; from rope_sim.core.level import load_level; "
+            f"load_level({str(DEFAULT)!r}); "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rerun', 'pygame', 'pyglet', 'arcade')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -61,13 +61,17 @@ def load_tiled(path: str) -> Level:
     tile_layers = [la for la in layers if la.kind == "tile"]
     if not tile_layers:
         raise LevelError(path, "map has no tile layer")
+    colliding = solid_layers(tile_layers)
     solid_top = np.zeros((doc.rows, doc.cols), dtype=bool)  # Tiled order: row 0 is the TOP row
-    for layer in solid_layers(tile_layers):
+    for layer in tile_layers:
+        mask = _tile_mask(doc, layer)  # every layer is read: a broken scenery layer is a broken map
+        if layer not in colliding:
+            continue
         if layer.ox or layer.oy:
             # A shifted layer's tiles are off the grid; silently snapping them would move the solid.
             raise LevelError(path, f"{layer.where} has a pixel offset ({layer.ox:g}, {layer.oy:g}); "
                                    f"tile layers that collide must not be offset")
-        solid_top |= _tile_mask(doc, layer)
+        solid_top |= mask
     objects = [obj for la in layers if la.kind == "objects" for obj in _layer_objects(doc, la, ppm)]
     spawns = [o for o in objects if o.name == SPAWN_NAME]
     if not spawns:
