@@ -79,56 +79,44 @@ def _read_tmx(path: str, text: str) -> Document:
         raise LevelError(path, f"not valid XML ({exc})") from None
     if root.tag != "map":
         raise LevelError(path, f"no <map> element (the root element is <{root.tag}>)")
-    attr = root.attrib
-    _orientation(path, attr.get("orientation", "orthogonal"))
-    tile_px = _tile_px(path, _xml_int(path, attr, "tilewidth", "map"), _xml_int(path, attr, "tileheight", "map"))
-    infinite = attr.get("infinite", "0") not in ("0", "", "false")
-    doc = Document(path, "tmx", root, tile_px, infinite=infinite)
-    if not infinite:
-        doc.cols, doc.rows = _xml_int(path, attr, "width", "map"), _xml_int(path, attr, "height", "map")
-        check_size(path, doc.cols, doc.rows)
-    boxes, total = [], 0
-    for layer in root.iter("layer"):
-        where = f"layer '{layer.get('name', '')}'"
-        _pair_offsets(layer.attrib)
-        data = layer.find("data")
-        if data is None:
-            raise LevelError(path, f"{where} has no <data> element")
-        encoding, compression = data.get("encoding"), data.get("compression") or None
-        chunks = data.findall("chunk")
-        if chunks and not infinite:
-            raise LevelError(path, f"{where} data is chunked, but the map is not infinite")
-        if infinite and not chunks and (data.text or "").strip():
-            raise LevelError(path, f"{where} of an infinite map has data outside chunks")
-        if not infinite:
-            w = _xml_int(path, layer.attrib, "width", where, doc.cols)
-            h = _xml_int(path, layer.attrib, "height", where, doc.rows)
-            if (w, h) != (doc.cols, doc.rows):
-                raise LevelError(path, f"{where} is {w}x{h} tiles but the map is {doc.cols}x{doc.rows}")
-            layer.set("width", str(w))
-            layer.set("height", str(h))
-            blocks = [(data, w, h, f"{where} data")]
-        else:
-            blocks = []
-            for ch in chunks:
-                cw = f"{where} chunk at ({ch.get('x')}, {ch.get('y')})"
-                x, y = _xml_int(path, ch.attrib, "x", cw), _xml_int(path, ch.attrib, "y", cw)
-                w, h = _xml_int(path, ch.attrib, "width", cw), _xml_int(path, ch.attrib, "height", cw)
-                check_size(path, w, h, what=cw)
-                boxes.append((x, y, x + w, y + h))
-                blocks.append((ch, w, h, cw))
-            layer.set("width", layer.get("width", "0"))
-            layer.set("height", layer.get("height", "0"))
-        for elem, w, h, bw in blocks:
-            total += w * h
-            _check_total(path, total)
-            _tmx_tiles(path, elem, encoding, compression, w * h, bw)
-    if infinite:
-        _infinite_extent(path, doc, boxes)
+    doc = _header(path, "tmx", root, lambda key: _xml_int(path, root.attrib, key, "map"),
+                  root.get("orientation", "orthogonal"), root.get("infinite", "0") not in ("0", "", "false"))
     for elem in root.iter():
         if elem.tag in ("layer", "objectgroup", "group", "imagelayer"):
             _pair_offsets(elem.attrib)
+    _check_blocks(doc, [b for layer in root.iter("layer") for b in _tmx_blocks(doc, layer)])
     return doc
+
+
+def _tmx_blocks(doc: Document, layer: ET.Element) -> list:
+    """The tile blocks of one TMX layer: its <data>, or its chunks in an infinite map."""
+    path, where = doc.path, f"layer '{layer.get('name', '')}'"
+    data = layer.find("data")
+    if data is None:
+        raise LevelError(path, f"{where} has no <data> element")
+    enc, comp = data.get("encoding"), data.get("compression") or None
+    chunks = data.findall("chunk")
+    if chunks and not doc.infinite:
+        raise LevelError(path, f"{where} data is chunked, but the map is not infinite")
+    if not doc.infinite:
+        w = _xml_int(path, layer.attrib, "width", where, doc.cols)
+        h = _xml_int(path, layer.attrib, "height", where, doc.rows)
+        if (w, h) != (doc.cols, doc.rows):
+            raise LevelError(path, f"{where} is {w}x{h} tiles but the map is {doc.cols}x{doc.rows}")
+        layer.set("width", str(w))
+        layer.set("height", str(h))
+        return [_Block(data, None, None, w, h, f"{where} data", enc, comp)]
+    if not chunks and (data.text or "").strip():
+        raise LevelError(path, f"{where} of an infinite map has data outside chunks")
+    layer.set("width", layer.get("width", "0"))
+    layer.set("height", layer.get("height", "0"))
+    blocks = []
+    for ch in chunks:
+        cw = f"{where} chunk at ({ch.get('x')}, {ch.get('y')})"
+        x, y = _xml_int(path, ch.attrib, "x", cw), _xml_int(path, ch.attrib, "y", cw)
+        blocks.append(_Block(ch, x, y, _xml_int(path, ch.attrib, "width", cw),
+                             _xml_int(path, ch.attrib, "height", cw), cw, enc, comp))
+    return blocks
 
 
 def _tmx_tiles(path: str, elem: ET.Element, encoding, compression, n: int, where: str) -> None:
@@ -145,6 +133,7 @@ def _tmx_tiles(path: str, elem: ET.Element, encoding, compression, n: int, where
             elem.remove(t)
         elem.text = ",".join(gids)
         elem.set("encoding", "csv")
+        _check_csv(path, elem.text, n, where)
     elif encoding == "csv":
         text = (elem.text or "").rstrip()
         text = text[:-1] if text.endswith(",") else text  # tolerate one trailing comma
@@ -195,61 +184,51 @@ def _read_json(path: str, text: str) -> Document:
     if not isinstance(root, dict) or root.get("type", "map") != "map" or "layers" not in root:
         kind = root.get("type") if isinstance(root, dict) else type(root).__name__
         raise LevelError(path, f"not a Tiled map (JSON with \"type\": \"map\" and \"layers\"; got {kind!r})")
-    _orientation(path, root.get("orientation", "orthogonal"))
-    tile_px = _tile_px(path, _json_int(path, root, "tilewidth", "map"), _json_int(path, root, "tileheight", "map"))
-    infinite = root.get("infinite", False) is True
-    doc = Document(path, "json", root, tile_px, infinite=infinite)
-    if not infinite:
-        doc.cols, doc.rows = _json_int(path, root, "width", "map"), _json_int(path, root, "height", "map")
-        check_size(path, doc.cols, doc.rows)
-    boxes, total = [], 0
-    for layer in _json_layers(path, root):
-        layer.setdefault("name", "")
-        where = f"layer '{layer['name']}'"
+    doc = _header(path, "json", root, lambda key: _json_int(path, root, key, "map"),
+                  root.get("orientation", "orthogonal"), root.get("infinite", False) is True)
+    layers = list(_json_layers(path, root))
+    for layer in layers:
         _json_defaults(layer)
-        if layer.get("type") != "tilelayer":
-            continue
-        encoding = layer.get("encoding", "csv")
-        if encoding not in ("csv", "base64"):
-            raise LevelError(path, f"{where}: unknown encoding '{encoding}' (use csv or base64)")
-        if encoding == "base64":
-            layer.setdefault("compression", "")
-        compression = layer.get("compression") or None
-        if not infinite:
-            w, h = _json_int(path, layer, "width", where, doc.cols), _json_int(path, layer, "height", where, doc.rows)
-            if (w, h) != (doc.cols, doc.rows):
-                raise LevelError(path, f"{where} is {w}x{h} tiles but the map is {doc.cols}x{doc.rows}")
-            layer["width"], layer["height"] = w, h
-            if "data" not in layer:
-                raise LevelError(path, f"{where} has no \"data\"")
-            blocks = [(layer, w, h, f"{where} data")]
-        else:
-            blocks = []
-            chunks = layer.get("chunks")
-            if not isinstance(chunks, list):
-                raise LevelError(path, f"{where} of an infinite map has no \"chunks\" list")
-            for ch in chunks:
-                if not isinstance(ch, dict):
-                    raise LevelError(path, f"{where}: a chunk is not an object")
-                cw = f"{where} chunk at ({ch.get('x')}, {ch.get('y')})"
-                x, y = _json_int(path, ch, "x", cw), _json_int(path, ch, "y", cw)
-                w, h = _json_int(path, ch, "width", cw), _json_int(path, ch, "height", cw)
-                check_size(path, w, h, what=cw)
-                boxes.append((x, y, x + w, y + h))
-                blocks.append((ch, w, h, cw))
-        for holder, w, h, bw in blocks:
-            total += w * h
-            _check_total(path, total)
-            data = holder.get("data")
-            if encoding == "base64":
-                if not isinstance(data, str):
-                    raise LevelError(path, f"{bw}: base64 data must be a string")
-                check_tile_data(path, data, compression, w * h, bw)
-            elif not isinstance(data, list):
-                raise LevelError(path, f"{bw}: csv data must be a list of tile ids")
-    if infinite:
-        _infinite_extent(path, doc, boxes)
+    _check_blocks(doc, [b for layer in layers if layer.get("type") == "tilelayer" for b in _json_blocks(doc, layer)])
     return doc
+
+
+def _json_blocks(doc: Document, layer: dict) -> list:
+    """The tile blocks of one JSON layer: the layer itself, or its chunks in an infinite map."""
+    path, where = doc.path, f"layer '{layer['name']}'"
+    enc = layer.get("encoding", "csv")
+    if enc not in ("csv", "base64"):
+        raise LevelError(path, f"{where}: unknown encoding '{enc}' (use csv or base64)")
+    if enc == "base64":
+        layer.setdefault("compression", "")
+    comp = layer.get("compression") or None
+    if not doc.infinite:
+        w, h = _json_int(path, layer, "width", where, doc.cols), _json_int(path, layer, "height", where, doc.rows)
+        if (w, h) != (doc.cols, doc.rows):
+            raise LevelError(path, f"{where} is {w}x{h} tiles but the map is {doc.cols}x{doc.rows}")
+        layer["width"], layer["height"] = w, h
+        if "data" not in layer:
+            raise LevelError(path, f"{where} has no \"data\"")
+        return [_Block(layer, None, None, w, h, f"{where} data", enc, comp)]
+    chunks = layer.get("chunks")
+    if not isinstance(chunks, list) or not all(isinstance(ch, dict) for ch in chunks):
+        raise LevelError(path, f"{where} of an infinite map has no \"chunks\" list")
+    blocks = []
+    for ch in chunks:
+        cw = f"{where} chunk at ({ch.get('x')}, {ch.get('y')})"
+        blocks.append(_Block(ch, _json_int(path, ch, "x", cw), _json_int(path, ch, "y", cw),
+                             _json_int(path, ch, "width", cw), _json_int(path, ch, "height", cw), cw, enc, comp))
+    return blocks
+
+
+def _json_tiles(path: str, block: "_Block") -> None:
+    data = block.holder.get("data")
+    if block.encoding == "base64":
+        if not isinstance(data, str):
+            raise LevelError(path, f"{block.where}: base64 data must be a string")
+        check_tile_data(path, data, block.compression, block.w * block.h, block.where)
+    elif not isinstance(data, list):
+        raise LevelError(path, f"{block.where}: csv data must be a list of tile ids")
 
 
 def _json_layers(path: str, parent: dict, depth: int = 0):
@@ -267,6 +246,7 @@ def _json_layers(path: str, parent: dict, depth: int = 0):
 
 def _json_defaults(layer: dict) -> None:
     """Keys Tiled always writes and the library requires."""
+    layer.setdefault("name", "")
     layer.setdefault("opacity", 1.0)
     layer.setdefault("visible", True)
     if layer.get("type") == "objectgroup":
@@ -292,10 +272,48 @@ def _json_int(path: str, obj: dict, key: str, where: str, default: int | None = 
 # shared checks
 
 
-def _orientation(path: str, orientation) -> None:
+@dataclass
+class _Block:
+    """One block of tile data: a finite layer's data (x, y None) or a chunk of an infinite map."""
+
+    holder: object  # the element or dict holding the data
+    x: int | None
+    y: int | None
+    w: int
+    h: int
+    where: str
+    encoding: str | None
+    compression: str | None
+
+
+def _header(path: str, fmt: str, root, get_int, orientation, infinite: bool) -> Document:
+    """The map's orientation, tile size and (for a fixed-size map) its size, checked."""
     if orientation != "orthogonal":
         raise LevelError(path, f"map orientation '{orientation}' is not supported (only orthogonal; "
                                f"isometric, staggered and hexagonal maps have no square grid)")
+    doc = Document(path, fmt, root, _tile_px(path, get_int("tilewidth"), get_int("tileheight")), infinite=infinite)
+    if not infinite:
+        doc.cols, doc.rows = get_int("width"), get_int("height")
+        check_size(path, doc.cols, doc.rows)
+    return doc
+
+
+def _check_blocks(doc: Document, blocks: list) -> None:
+    """Sizes and tile data of every block, before any is decoded by the library."""
+    total = 0
+    for block in blocks:
+        if block.x is not None:
+            check_size(doc.path, block.w, block.h, what=block.where)
+        total += block.w * block.h
+        if total > MAX_TOTAL_TILES:
+            raise LevelError(doc.path, f"the tile layers hold more than {MAX_TOTAL_TILES} cells together "
+                                       f"(the limit is one {MAX_MAP_TILES}x{MAX_MAP_TILES} layer)")
+        if doc.fmt == "tmx":
+            _tmx_tiles(doc.path, block.holder, block.encoding, block.compression, block.w * block.h, block.where)
+        else:
+            _json_tiles(doc.path, block)
+    if doc.infinite:
+        _infinite_extent(doc, [(b.x, b.y, b.x + b.w, b.y + b.h) for b in blocks])
 
 
 def _tile_px(path: str, tile_w: int, tile_h: int) -> int:
@@ -306,20 +324,14 @@ def _tile_px(path: str, tile_w: int, tile_h: int) -> int:
     return tile_w
 
 
-def _check_total(path: str, total: int) -> None:
-    if total > MAX_TOTAL_TILES:
-        raise LevelError(path, f"the tile layers hold more than {MAX_TOTAL_TILES} cells together "
-                               f"(the limit is one {MAX_MAP_TILES}x{MAX_MAP_TILES} layer)")
-
-
-def _infinite_extent(path: str, doc: Document, boxes: list) -> None:
+def _infinite_extent(doc: Document, boxes: list) -> None:
     """An infinite map's size: the bounding box of its chunks."""
     if not boxes:
-        raise LevelError(path, "infinite map is empty (no tile layer has a chunk)")
+        raise LevelError(doc.path, "infinite map is empty (no tile layer has a chunk)")
     doc.col0, doc.row0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
     doc.cols = max(b[2] for b in boxes) - doc.col0
     doc.rows = max(b[3] for b in boxes) - doc.row0
-    check_size(path, doc.cols, doc.rows, what="infinite map (its chunks' bounding box)")
+    check_size(doc.path, doc.cols, doc.rows, what="infinite map (its chunks' bounding box)")
 
 
 def check_tile_data(path: str, text: str, compression, n: int, where: str) -> None:

@@ -197,6 +197,7 @@ def _layer_objects(doc: Document, layer: _Layer, ppm: float) -> list:
 
 
 def _object(doc: Document, raw, layer: _Layer, ppm: float) -> LevelObject:
+    """Check one raw object, hand it to the library, and place what it read in the world."""
     path = doc.path
     attrs = raw.attrib if doc.fmt == "tmx" else raw
     where = f"object '{attrs.get('name', '')}' (id {attrs.get('id', '?')})"
@@ -210,6 +211,25 @@ def _object(doc: Document, raw, layer: _Layer, ppm: float) -> LevelObject:
     parser = tmx_object.parse if doc.fmt == "tmx" else json_object.parse
     props = _props(doc, raw, where)  # first: the library's own reading of them is lenient
     obj = _library(doc, where, parser, raw)
+    frame = _Frame(ppm, doc.rows * doc.tile_px, doc.col0 * doc.tile_px, doc.row0 * doc.tile_px)
+    return _place(path, where, obj, props, layer, frame)
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """Tiled pixels (y down, from tile (0, 0)) -> world metres (y up, from the map's corner)."""
+
+    ppm: float
+    map_h_px: float
+    x0_px: float  # pixel position of the map's top-left cell (non-zero for infinite maps)
+    y0_px: float
+
+    def world(self, px: float, py: float) -> tuple:
+        return (px - self.x0_px) / self.ppm, (self.map_h_px - (py - self.y0_px)) / self.ppm
+
+
+def _place(path: str, where: str, obj, props: dict, layer: _Layer, frame: _Frame) -> LevelObject:
+    """The library's object as a LevelObject: its centre, size and points in metres."""
     x = _number(path, obj.coordinates.x, f"{where} x") + layer.ox
     y = _number(path, obj.coordinates.y, f"{where} y") + layer.oy
     w = _number(path, obj.size.width, f"{where} width")
@@ -219,32 +239,26 @@ def _object(doc: Document, raw, layer: _Layer, ppm: float) -> LevelObject:
         raise LevelError(path, f"{where} has a negative size ({w:g}x{h:g} px)")
     shape = _SHAPES.get(type(obj), "rect")
     name, otype = str(obj.name or ""), str(obj.class_ or "")
-    map_h_px = doc.rows * doc.tile_px
-    x0_px, y0_px = doc.col0 * doc.tile_px, doc.row0 * doc.tile_px
-
-    def to_world(px: float, py: float) -> tuple:
-        return (px - x0_px) / ppm, (map_h_px - (py - y0_px)) / ppm
-
     if shape in ("polygon", "polyline"):
         pts = [(_number(path, p.x, f"{where} point"), _number(path, p.y, f"{where} point")) for p in obj.points]
         if not pts:
             raise LevelError(path, f"{where}: polyline/polygon has no points")
         # Points are relative to the object's origin and rotate about it (clockwise on screen).
         c, s = math.cos(math.radians(rot)), math.sin(math.radians(rot))
-        world = tuple(to_world(x + px * c - py * s, y + px * s + py * c) for px, py in pts)
+        world = tuple(frame.world(x + px * c - py * s, y + px * s + py * c) for px, py in pts)
         xs, ys = [p[0] for p in world], [p[1] for p in world]
         return LevelObject(name, otype, (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2,
                            max(xs) - min(xs), max(ys) - min(ys), props, world, shape)
     if shape == "point":
-        px, py = to_world(x, y)
+        px, py = frame.world(x, y)
         return LevelObject(name, otype, px, py, 0.0, 0.0, props, (), "point")
     if rot != 0:
         # LevelObject describes axis-aligned boxes; a silently un-rotated box would be wrong.
         raise LevelError(path, f"{where} is rotated ({rot:g} deg); only polyline, polygon and point "
                                f"objects may be rotated")
     top = y - h if shape == "tile" else y  # tile objects are anchored at their bottom-left corner
-    cx, cy = to_world(x + w / 2, top + h / 2)
-    m_per_px = 1.0 / ppm  # as the hand-written decoder computed it, so sizes stay bit for bit
+    cx, cy = frame.world(x + w / 2, top + h / 2)
+    m_per_px = 1.0 / frame.ppm  # as the hand-written decoder computed it, so sizes stay bit for bit
     return LevelObject(name, otype, cx, cy, w * m_per_px, h * m_per_px, props, (), shape)
 
 
