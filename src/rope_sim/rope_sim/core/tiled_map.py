@@ -134,7 +134,8 @@ def _solid_flag(path: str, props: dict, where: str) -> bool | None:
 def _tile_mask(doc: Document, layer: _Layer) -> np.ndarray:
     """The layer's non-empty cells as a bool [rows, cols] array in Tiled (top-down) order."""
     if doc.infinite and doc.fmt == "tmx" and not layer.raw.find("data").findall("chunk"):
-        return np.zeros((doc.rows, doc.cols), dtype=bool)  # Tiled writes an empty layer so; the library cannot read it
+        # Tiled saves an empty infinite layer without chunks, which the library cannot read.
+        return np.zeros((doc.rows, doc.cols), dtype=bool)
     parsed = _library(doc, layer.where, tmx_layer.parse if doc.fmt == "tmx" else json_layer.parse, layer.raw)
     if not doc.infinite:
         return _gids(doc.path, parsed.data, doc.cols, doc.rows, f"{layer.where} data") != 0
