@@ -36,6 +36,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pymunk-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
+  <!-- Optional, only for `python -m rope_sim.sweep ... --scheduler ADDRESS` (a Dask cluster):
+       pip install dask==2026.8.0 distributed==2026.8.0 (the pins of requirements.txt); the local
+       process pool needs nothing beyond the standard library. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

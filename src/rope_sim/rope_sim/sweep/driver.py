@@ -1,0 +1,127 @@
+"""A spec's sweep into a folder: DIR/runs/<id>.json (+ .rrd), DIR/results.csv; resumable.
+
+Only this process writes into DIR (the workers return their results), each file through a
+temporary and a rename: a worker or this process stopped at any moment leaves no half file,
+and a run counts as done exactly when its JSON exists.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+
+from . import ident, table
+from .runner import Outcome, run_tasks
+from .spec import Run, Sweep
+from .task import run_scenario
+
+REDO = ("worker lost",)  # statuses a resume always runs again
+FAILED = ("exception", "time limit", "worker lost")
+
+
+@dataclass
+class Report:
+    planned: int
+    skipped: int  # finished before, kept
+    ran: int
+    failed: int  # of all planned runs: exception, time limit, worker lost
+    faults: int  # runs that completed with a fault event (a blow-up, recorded as physics)
+    wall: float  # this sweep's wall time
+    run_wall: float  # the runs' own wall time, summed over the runs done now
+    workers: int
+
+
+def run_path(out_dir: str, run: Run, ext: str = "json") -> str:
+    return os.path.join(out_dir, "runs", f"{run.id}.{ext}")
+
+
+def status_of(out_dir: str, run: Run) -> str | None:
+    rec = table.read_record(run_path(out_dir, run))
+    return None if rec is None else rec["sweep"].get("status")
+
+
+def pending(sweep: Sweep, out_dir: str, retry_failed: bool = False) -> list[Run]:
+    redo = REDO + (FAILED if retry_failed else ())
+    return [r for r in sweep.runs if (s := status_of(out_dir, r)) is None or s in redo]
+
+
+def _status(out: Outcome) -> tuple[str, str]:
+    if out.ok:
+        return ("fault" if out.value["result"]["figures"]["fault"] else "ok"), ""
+    kind = out.error.split(":", 1)[0]
+    return (kind if kind in FAILED else "exception"), out.error
+
+
+def _record(sweep: Sweep, run: Run, out: Outcome) -> dict:
+    status, error = _status(out)
+    meta = {"id": run.id, "index": run.index, "values": run.values, "repeat": run.repeat, "status": status,
+            "error": error, "wall_s": out.wall, "host": out.host, "lost": out.lost,
+            "machine": out.value.get("machine", "") if out.ok else "", "commit": ident.commit(),
+            "code": sweep.code, "versions": ident.versions_text(), "spec": sweep.path}
+    if out.ok:
+        return {"sweep": meta, **out.value["result"]}
+    return {"sweep": meta, "params": run.data.get("params", {}), "samples": [], "events": [],
+            **({"trace": out.trace} if out.trace else {})}
+
+
+def _write_json(path: str, data) -> None:
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=1, allow_nan=True)
+    os.replace(tmp, path)
+
+
+def _write_bytes(path: str, data: bytes) -> None:
+    tmp = f"{path}.tmp"
+    with open(tmp, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+def execute(sweep: Sweep, out_dir: str, *, workers: int | None = None, scheduler: str | None = None,
+            retry_failed: bool = False, progress: bool | None = None, time_limit: float | None = None) -> Report:
+    """Run what is missing of ``sweep`` into ``out_dir`` and write results.csv."""
+    os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
+    todo = pending(sweep, out_dir, retry_failed)
+    limit = time_limit if time_limit is not None else sweep.time_limit
+    t0 = time.perf_counter()
+    run_wall = 0.0
+    ran = 0
+    try:
+        tasks = (sweep.task(r) for r in todo)
+        for i, out in run_tasks(run_scenario, list(tasks), workers=workers, scheduler=scheduler,
+                                time_limit=limit, progress=progress, desc="sweep"):
+            run = todo[i]
+            if out.ok and out.value.get("rrd") is not None:
+                _write_bytes(run_path(out_dir, run, "rrd"), out.value["rrd"])
+            _write_json(run_path(out_dir, run), _record(sweep, run, out))
+            run_wall += out.wall
+            ran += 1
+    finally:
+        rows = write_table(sweep, out_dir)
+    wall = time.perf_counter() - t0
+    from .runner import default_workers
+
+    return Report(planned=len(sweep.runs), skipped=len(sweep.runs) - len(todo), ran=ran,
+                  failed=sum(r["status"] in FAILED for r in rows), faults=sum(r["status"] == "fault" for r in rows),
+                  wall=wall, run_wall=run_wall, workers=1 if scheduler else (workers or default_workers()))
+
+
+def write_table(sweep: Sweep, out_dir: str) -> list[dict]:
+    """results.csv from the finished runs of ``sweep`` (in the spec's order); returns the rows."""
+    rows = []
+    for run in sweep.runs:
+        rec = table.read_record(run_path(out_dir, run))
+        if rec is not None:
+            rows.append(table.row(rec, sweep.axes))
+    table.write(os.path.join(out_dir, "results.csv"), rows, sweep.axes)
+    return rows
+
+
+def overhead(report: Report, workers: int) -> float:
+    """(sweep wall × workers − Σ runs' own wall) / Σ runs' own wall."""
+    if report.run_wall <= 0:
+        return math.nan
+    return (report.wall * workers - report.run_wall) / report.run_wall

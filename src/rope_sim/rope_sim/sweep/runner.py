@@ -1,0 +1,221 @@
+"""Run a list of independent tasks on a local process pool or a Dask cluster.
+
+``run_tasks(fn, items, ...)`` calls ``fn(item)`` once per item and yields ``(index, Outcome)`` as
+runs finish. A run's own failure (an exception, its time limit) becomes a failed Outcome and the
+sweep goes on; a run whose worker process died is run again (alone, so that a run which kills
+its worker cannot take innocent runs down with it) and recorded as failed only after it lost
+its worker twice on its own. ``fn`` must be importable by the workers (a module-level function).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterator, Sequence
+
+# One compute thread per worker: a pool of N processes on N cores must not also start N BLAS
+# or numba threads each.
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+MAX_LOST = 2  # times a run may lose its worker while running alone before it is recorded as failed
+
+
+class TimeLimit(BaseException):
+    """Raised inside a run that exceeded its time limit (a BaseException: ``except Exception``
+    in the run's own code must not swallow it)."""
+
+
+@dataclass
+class Outcome:
+    ok: bool
+    value: Any = None
+    error: str = ""  # "exception: ...", "time limit: ...", "worker lost: ..."
+    wall: float = 0.0  # the run's own wall time, measured in the worker
+    host: str = ""
+    lost: int = 0  # times the run's worker died under it before this outcome
+    trace: str = field(default="", repr=False)
+
+
+_deadline: float | None = None
+
+
+def check_deadline() -> None:
+    """Raise TimeLimit when the current run is past its limit (long loops call this; the local
+    pool also enforces the limit with a timer signal, Dask's worker threads cannot)."""
+    if _deadline is not None and time.perf_counter() > _deadline:
+        raise TimeLimit("time limit")
+
+
+def _on_alarm(signum, frame):
+    raise TimeLimit("time limit")
+
+
+def call(fn: Callable, item: Any, time_limit: float | None) -> Outcome:
+    """Run one task in the worker, turning its failure into an Outcome."""
+    global _deadline
+    use_alarm = bool(time_limit) and hasattr(signal, "setitimer") and _main_thread()
+    t0 = time.perf_counter()
+    _deadline = t0 + time_limit if time_limit else None
+    old = None
+    try:
+        if use_alarm:
+            old = signal.signal(signal.SIGALRM, _on_alarm)
+            signal.setitimer(signal.ITIMER_REAL, time_limit)
+        try:
+            value = fn(item)
+        finally:
+            if use_alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, old)
+        return Outcome(True, value, wall=time.perf_counter() - t0, host=socket.gethostname())
+    except TimeLimit:
+        return Outcome(False, None, f"time limit: stopped after {time_limit:g} s",
+                       wall=time.perf_counter() - t0, host=socket.gethostname())
+    except Exception as e:  # noqa: BLE001 - a run's own failure is data, the sweep goes on
+        return Outcome(False, None, f"exception: {type(e).__name__}: {e}", wall=time.perf_counter() - t0,
+                       host=socket.gethostname(), trace=traceback.format_exc(limit=8))
+    finally:
+        _deadline = None
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _worker_init() -> None:
+    for var in THREAD_VARS:
+        os.environ[var] = "1"
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_tasks(fn: Callable, items: Sequence, *, workers: int | None = None, scheduler: str | None = None,
+              time_limit: float | None = None, progress: bool | None = None, desc: str = "sweep",
+              inline: bool = True) -> Iterator[tuple[int, Outcome]]:
+    """Yield ``(index, Outcome)`` for every item, in completion order.
+
+    ``scheduler``: a Dask scheduler address (``tcp://host:port``); otherwise a local pool of
+    ``workers`` processes (default: all cores). ``workers=1`` with ``inline`` runs in this
+    process, exactly as a plain loop would. ``progress``: a tqdm bar (default: only when stderr
+    is a terminal).
+    """
+    items = list(items)
+    if progress is None:
+        progress = sys.stderr.isatty()
+    bar = _bar(len(items), desc) if progress else None
+    try:
+        if scheduler:
+            from .dask_backend import run_dask
+
+            gen = run_dask(fn, items, scheduler, time_limit)
+        elif inline and (workers or default_workers()) == 1:
+            gen = ((i, call(fn, it, time_limit)) for i, it in enumerate(items))
+        else:
+            gen = _run_pool(fn, items, workers or default_workers(), time_limit)
+        for i, out in gen:
+            if bar is not None:
+                bar.update(1)
+            yield i, out
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def run_all(fn: Callable, items: Sequence, **kw) -> list[Outcome]:
+    """The outcomes of run_tasks in the order of ``items``."""
+    items = list(items)
+    out: list[Outcome | None] = [None] * len(items)
+    for i, o in run_tasks(fn, items, **kw):
+        out[i] = o
+    return out  # type: ignore[return-value]
+
+
+def _bar(total: int, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, leave=False, dynamic_ncols=True)
+
+
+class _ThreadEnv:
+    """The one-thread variables set while the pool's processes start (they inherit them)."""
+
+    def __enter__(self):
+        self.saved = {v: os.environ.get(v) for v in THREAD_VARS}
+        for v in THREAD_VARS:
+            os.environ[v] = "1"
+
+    def __exit__(self, *exc):
+        for v, old in self.saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
+
+
+def _run_pool(fn, items, workers: int, time_limit) -> Iterator[tuple[int, Outcome]]:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = mp.get_context("spawn")  # no inherited threads or locks from the caller
+    todo = list(range(len(items)))
+    todo.reverse()  # pop() from the end keeps the items' order
+    lost = [0] * len(items)
+    window = 2 * workers  # enough queued work that no worker waits for the parent
+    with _ThreadEnv():
+        while todo:
+            pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+            running: dict = {}
+            broken = False
+            try:
+                while (todo or running) and not broken:
+                    while todo and len(running) < window:
+                        # a run that lost its worker runs alone, so a second loss is its own
+                        if lost[todo[-1]] and running:
+                            break
+                        i = todo.pop()
+                        running[pool.submit(call, fn, items[i], time_limit)] = i
+                        if lost[i]:
+                            break
+                    done, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
+                    for fut in done:
+                        i = running.pop(fut)
+                        try:
+                            out = fut.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            running[fut] = i
+                            continue
+                        out.lost = lost[i]
+                        yield i, out
+            finally:
+                # a break loses the pool's processes; unfinished runs go back to the queue
+                pool.shutdown(wait=True, cancel_futures=True)
+            if broken:
+                alone = len(running) == 1
+                for fut, i in running.items():
+                    if fut.done() and not fut.cancelled() and fut.exception() is None:
+                        out = fut.result()
+                        out.lost = lost[i]
+                        yield i, out
+                        continue
+                    if alone:
+                        lost[i] += 1
+                    else:
+                        lost[i] = max(lost[i], 1)  # suspect: retried alone
+                    if lost[i] > MAX_LOST:
+                        yield i, Outcome(False, None, f"worker lost: the worker process died {MAX_LOST} times "
+                                                      f"while running this run alone", lost=lost[i])
+                    else:
+                        todo.append(i)
