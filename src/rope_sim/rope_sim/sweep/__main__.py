@@ -64,8 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     where = f"Dask at {args.scheduler}" if args.scheduler else f"{rep.workers} local worker(s)"
     line = (f"sweep: {rep.planned} runs: {rep.ran} run now on {where}, {rep.skipped} kept from before; "
             f"{rep.failed} failed, {rep.faults} with faults; {rep.wall:.1f} s wall")
-    if rep.ran and not args.scheduler:
-        line += f", runner overhead {100 * overhead(rep, rep.workers):.1f} %"
+    if rep.ran:
+        line += f", runner overhead {100 * overhead(rep):.1f} % over {rep.workers} worker(s)"
     print(line + f"; wrote {args.out}/results.csv", file=sys.stderr)
     return 0
 

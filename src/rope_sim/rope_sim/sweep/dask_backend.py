@@ -30,7 +30,7 @@ def run_dask(fn: Callable, items: Sequence, address: str, time_limit) -> Iterato
         for i, item in enumerate(items):
             fut = client.submit(call, fn, item, time_limit, key=f"rope-sim-run-{tag}-{i}", pure=False)
             futures[fut] = i
-        for fut in as_completed(futures):
+        for fut in as_completed(list(futures), loop=client.loop):
             i = futures[fut]
             try:
                 out = fut.result()
@@ -40,3 +40,11 @@ def run_dask(fn: Callable, items: Sequence, address: str, time_limit) -> Iterato
                 out = Outcome(False, None, f"worker lost: cancelled ({e})")
             fut.release()
             yield i, out
+
+
+def cluster_threads(address: str) -> int:
+    """Worker threads of the cluster at ``address`` (the sweep's parallelism there)."""
+    from distributed import Client
+
+    with Client(address, timeout="30s", set_as_default=False) as client:
+        return sum(client.nthreads().values())

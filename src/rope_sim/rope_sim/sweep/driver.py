@@ -86,6 +86,14 @@ def execute(sweep: Sweep, out_dir: str, *, workers: int | None = None, scheduler
     os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
     todo = pending(sweep, out_dir, retry_failed)
     limit = time_limit if time_limit is not None else sweep.time_limit
+    if scheduler:
+        from .dask_backend import cluster_threads
+
+        parallel = cluster_threads(scheduler)
+    else:
+        from .runner import default_workers
+
+        parallel = workers or default_workers()
     t0 = time.perf_counter()
     run_wall = 0.0
     ran = 0
@@ -102,11 +110,9 @@ def execute(sweep: Sweep, out_dir: str, *, workers: int | None = None, scheduler
     finally:
         rows = write_table(sweep, out_dir)
     wall = time.perf_counter() - t0
-    from .runner import default_workers
-
     return Report(planned=len(sweep.runs), skipped=len(sweep.runs) - len(todo), ran=ran,
                   failed=sum(r["status"] in FAILED for r in rows), faults=sum(r["status"] == "fault" for r in rows),
-                  wall=wall, run_wall=run_wall, workers=1 if scheduler else (workers or default_workers()))
+                  wall=wall, run_wall=run_wall, workers=parallel)
 
 
 def write_table(sweep: Sweep, out_dir: str) -> list[dict]:
@@ -120,8 +126,8 @@ def write_table(sweep: Sweep, out_dir: str) -> list[dict]:
     return rows
 
 
-def overhead(report: Report, workers: int) -> float:
+def overhead(report: Report) -> float:
     """(sweep wall × workers − Σ runs' own wall) / Σ runs' own wall."""
     if report.run_wall <= 0:
         return math.nan
-    return (report.wall * workers - report.run_wall) / report.run_wall
+    return (report.wall * report.workers - report.run_wall) / report.run_wall

@@ -14,7 +14,8 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from ..core.scenario import ScenarioError, parse_scenario, resolve_level
+from ..core.params import ParamError, check_value
+from ..core.scenario import ScenarioError, _params, parse_scenario
 from .ident import code_version, run_id, sha256_file
 
 SPEC_KEYS = {"description", "scenario", "set", "grid", "zip", "repeats", "duration", "time_limit", "record"}
@@ -159,11 +160,23 @@ def _check(spec_path: str, base: dict, scenario_path: str, params: dict, fieldna
     try:
         parse_scenario({**base, "params": params}, scenario_path)
     except ScenarioError as e:
-        problem = e.problem
         if e.field.startswith("params."):
-            name = e.field[len("params."):]
-            raise SpecError(spec_path, fieldname.format(name=name), problem) from None
-        raise SpecError(spec_path, fieldname.format(name=e.field), f"{problem} (in {e.path})") from None
+            raise SpecError(spec_path, fieldname.format(name=e.field[len("params."):]), e.problem) from None
+        raise SpecError(spec_path, fieldname.format(name=e.field), f"{e.problem} (in {e.path})") from None
+
+
+def _check_axis(spec_path: str, where: str, name: str, values: list) -> None:
+    """An axis's name and each of its values on their own (the parameter table's checks); the
+    combinations are checked by the scenario parser once the grid is expanded."""
+    try:
+        _params(spec_path, "params", {name: values[0]})
+    except ScenarioError as e:
+        raise SpecError(spec_path, f"{where}.{name}", e.problem) from None
+    for i, v in enumerate(values):
+        try:
+            check_value(name, v)
+        except ParamError as e:
+            raise SpecError(spec_path, f"{where}.{name}[{i}]", e.reason) from None
 
 
 def load_spec(path: str) -> Sweep:
@@ -193,13 +206,10 @@ def load_spec(path: str) -> Sweep:
     _check(path, base, scenario_path, params0, "set.{name}")
     axes, groups = _axes(path, data)
     for name, values in axes:
-        for i, v in enumerate(values):
-            _check(path, base, scenario_path, {**params0, name: v}, f"grid.{name}[{i}]")
+        _check_axis(path, "grid", name, values)
     for g, group in enumerate(groups):
-        where = "zip" if len(groups) == 1 else f"zip[{g}]"
         for name, values in group:
-            for i, v in enumerate(values):
-                _check(path, base, scenario_path, {**params0, name: v}, f"{where}.{name}[{i}]")
+            _check_axis(path, "zip" if len(groups) == 1 else f"zip[{g}]", name, values)
     repeats = data.get("repeats", 1)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise SpecError(path, "repeats", f"expected a whole number >= 1, got {repeats!r}")
