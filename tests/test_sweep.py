@@ -329,3 +329,31 @@ def test_dask_on_loopback_same_table_and_a_killed_worker_is_retried(tmp_path):
         assert proc.returncode == 0, err
         assert [r["status"] for r in table(out2)] == ["ok"] * len(sw.runs)
         assert physics(out2, sw.axes) == physics(ref, sw.axes)
+
+
+# --- the benchmarks through the runner ------------------------------------------------------
+def test_stability_grid_in_parallel_gives_the_serial_verdicts():
+    from rope_sim.bench import stability as S
+
+    jobs = [(e, c) for e in ("spring", "rigid", "explicit") for c in S.cells(True)]
+    serial = S.grid_results(jobs, 1.0, quiet=True, workers=1)
+    pooled = S.grid_results(jobs, 1.0, quiet=True, workers=2)
+    keys = ("mark", "why", "max_stretch", "frames")
+    assert list(serial) == list(pooled)
+    assert [[r[k] for k in keys] for r in serial.values()] == [[r[k] for k in keys] for r in pooled.values()]
+    assert {r["mark"] for r in serial.values()} >= {"stable", "exploded"}  # the verdicts are not all alike
+
+
+def test_accuracy_errors_in_parallel_equal_the_serial_errors():
+    from rope_sim.bench import accuracy as A
+
+    jobs = A.plan(True, ["hooke", "catenary"])
+    serial = A.error_rows(jobs, True, quiet=True, workers=1)
+    pooled = A.error_rows(jobs, True, quiet=True, workers=2)
+    keys = ("case", "model", "engine", "rate", "substeps", "iterations", "error", "value", "reference", "failed")
+    assert [[r.get(k) for k in keys] for r in serial] == [[r.get(k) for k in keys] for r in pooled]
+    assert len({r["error"] for r in serial}) == len(serial)  # distinct errors: rows not mixed up
+    # the full rows: errors from the pool, each cost timed serially afterwards
+    rows = A.measure(jobs[:2], True, quiet=True, workers=2)
+    assert [r["error"] for r in rows] == [r["error"] for r in serial[:2]]
+    assert all(0 < r["cost"] < float("inf") for r in rows)

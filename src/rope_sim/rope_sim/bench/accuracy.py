@@ -429,11 +429,49 @@ def plan(quick: bool, cases=None) -> list[tuple]:
     return jobs
 
 
-def run(out_dir, quick: bool = False, quiet: bool = False, cases=None) -> dict:
-    jobs = plan(quick, cases)
+# --- the error side through the sweep runner ---------------------------------------------------
+def _error_job(arg) -> dict:
+    job, quick = arg
+    return run_one(*job, quick=quick)
+
+
+def _cost_one(case: str, model: str, engine: str, s, quick: bool) -> tuple[float, float]:
+    """(cost, wall) of the same run as run_one, timed alone (no probe)."""
+    c = CASES[case]
+    sim = build(case, model, engine, s)
+    t0 = time.perf_counter()
+    run = R.timed_run(sim, c.quick_seconds if quick else c.seconds, None,
+                      check_every=1 if isinstance(sim, B.CoreSim) else 10)
+    return run.cost, time.perf_counter() - t0
+
+
+def error_rows(jobs: list[tuple], quick: bool, quiet: bool = False, workers: int = 1) -> list[dict]:
+    """run_one of every job through the sweep runner, in the jobs' order; on more than one
+    worker the errors come from a local pool and each cost is then timed serially here."""
+    from ..sweep import run_all
+
+    outs = run_all(_error_job, [(job, quick) for job in jobs], workers=workers, progress=not quiet,
+                   desc="accuracy" if workers == 1 else "accuracy errors")
     rows = []
-    for job in R.progress(jobs, "accuracy", quiet=quiet):
-        rows.append(run_one(*job, quick=quick))
+    for job, out in zip(jobs, outs):
+        if not out.ok:
+            raise RuntimeError(f"accuracy run {job}: {out.error}\n{out.trace}")
+        rows.append(out.value)
+    return rows
+
+
+def measure(jobs: list[tuple], quick: bool, quiet: bool = False, workers: int = 1) -> list[dict]:
+    """Rows of the accuracy sweep: errors on ``workers`` processes, costs always serial."""
+    rows = error_rows(jobs, quick, quiet, workers)
+    if workers > 1:
+        for job, row in R.progress(list(zip(jobs, rows)), "accuracy costs (serial)", quiet=quiet):
+            row["cost"], row["wall"] = _cost_one(*job, quick=quick)
+    return rows
+
+
+def run(out_dir, quick: bool = False, quiet: bool = False, cases=None, workers: int = 1) -> dict:
+    jobs = plan(quick, cases)
+    rows = measure(jobs, quick, quiet, workers)
     # derived metrics become rows of their own cases
     for src, (name, _, models) in DERIVED.items():
         for r in [r for r in rows if r["case"] == src and r["model"] in models]:

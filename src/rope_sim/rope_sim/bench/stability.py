@@ -138,7 +138,27 @@ def run_cell(engine: str, cell: dict, seconds: float, every: int = 1) -> dict:
             "max_stretch": state["stretch"], "cost": run.cost}
 
 
-def run(out_dir, quick: bool = False, quiet: bool = False, long_frames: int | None = None) -> dict:
+def _cell_job(job: tuple) -> dict:
+    return run_cell(*job)
+
+
+def grid_results(jobs: list[tuple], seconds: float, quiet: bool = False, workers: int = 1) -> dict:
+    """run_cell of every (engine, cell) through the sweep runner: in this process for one
+    worker, else on a local pool (the marks do not depend on it; the cells' costs then are
+    timings under load, and only the serial long runs' costs are reported)."""
+    from ..sweep import run_all
+
+    outs = run_all(_cell_job, [(eng, c, seconds) for eng, c in jobs], workers=workers,
+                   progress=not quiet, desc="stability grid")
+    results = {}
+    for (eng, c), out in zip(jobs, outs):
+        if not out.ok:
+            raise RuntimeError(f"stability cell {eng} {c}: {out.error}\n{out.trace}")
+        results[(eng, tuple(sorted(c.items())))] = {**out.value, "workers": workers}
+    return results
+
+
+def run(out_dir, quick: bool = False, quiet: bool = False, long_frames: int | None = None, workers: int = 1) -> dict:
     seconds = QUICK_SECONDS if quick else SECONDS
     grid = cells(quick)
     jobs, seen = [], set()
@@ -150,9 +170,7 @@ def run(out_dir, quick: bool = False, quiet: bool = False, long_frames: int | No
             if key not in seen:
                 seen.add(key)
                 jobs.append((eng, _canonical(eng, c)))
-    results = {}
-    for eng, c in R.progress(jobs, "stability grid", quiet=quiet):
-        results[(eng, tuple(sorted(c.items())))] = run_cell(eng, c, seconds)
+    results = grid_results(jobs, seconds, quiet=quiet, workers=workers)
     rows = []
     for eng in ENGINES:
         for c in grid:

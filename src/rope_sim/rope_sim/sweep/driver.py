@@ -69,7 +69,7 @@ def _record(sweep: Sweep, run: Run, out: Outcome) -> dict:
 def _write_json(path: str, data) -> None:
     tmp = f"{path}.tmp"
     with open(tmp, "w") as f:
-        json.dump(data, f, indent=1, allow_nan=True)
+        json.dump(data, f, allow_nan=True)  # compact: a 1000-run sweep writes them on the workers' cores
     os.replace(tmp, path)
 
 
@@ -97,6 +97,7 @@ def execute(sweep: Sweep, out_dir: str, *, workers: int | None = None, scheduler
     t0 = time.perf_counter()
     run_wall = 0.0
     ran = 0
+    known: dict[str, dict] = {}  # rows of the runs done now (no need to read their files back)
     try:
         tasks = (sweep.task(r) for r in todo)
         for i, out in run_tasks(run_scenario, list(tasks), workers=workers, scheduler=scheduler,
@@ -104,21 +105,26 @@ def execute(sweep: Sweep, out_dir: str, *, workers: int | None = None, scheduler
             run = todo[i]
             if out.ok and out.value.get("rrd") is not None:
                 _write_bytes(run_path(out_dir, run, "rrd"), out.value["rrd"])
-            _write_json(run_path(out_dir, run), _record(sweep, run, out))
+            rec = _record(sweep, run, out)
+            _write_json(run_path(out_dir, run), rec)
+            known[run.id] = table.row(rec, sweep.axes)
             run_wall += out.wall
             ran += 1
     finally:
-        rows = write_table(sweep, out_dir)
+        rows = write_table(sweep, out_dir, known)
     wall = time.perf_counter() - t0
     return Report(planned=len(sweep.runs), skipped=len(sweep.runs) - len(todo), ran=ran,
                   failed=sum(r["status"] in FAILED for r in rows), faults=sum(r["status"] == "fault" for r in rows),
                   wall=wall, run_wall=run_wall, workers=parallel)
 
 
-def write_table(sweep: Sweep, out_dir: str) -> list[dict]:
+def write_table(sweep: Sweep, out_dir: str, known: dict | None = None) -> list[dict]:
     """results.csv from the finished runs of ``sweep`` (in the spec's order); returns the rows."""
     rows = []
     for run in sweep.runs:
+        if known and run.id in known:
+            rows.append(known[run.id])
+            continue
         rec = table.read_record(run_path(out_dir, run))
         if rec is not None:
             rows.append(table.row(rec, sweep.axes))
