@@ -145,7 +145,7 @@ def summary_markdown(info: dict, results: dict, check_rows: list[dict], quick: b
              "scaling runs): the machine is shared, noise only adds time. Costs are wall seconds per simulated "
              "second (s/s) or µs per 1/60 s step.", "", "## Goals and invariants", ""]
     lines.append(R.md_table(check_rows, ["check", "value", "limit", "met", "note"]))
-    for key in ("accuracy", "stability", "scaling"):
+    for key in ("accuracy", "stability", "scaling", "sweep"):
         if key in results:
             lines += ["", f"## {key.capitalize()}", "", results[key]["markdown"]]
     return "\n".join(lines) + "\n"
@@ -153,12 +153,19 @@ def summary_markdown(info: dict, results: dict, check_rows: list[dict], quick: b
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rope_sim.bench", description=__doc__)
-    ap.add_argument("which", choices=("accuracy", "stability", "scaling", "all"))
+    ap.add_argument("which", choices=("accuracy", "stability", "scaling", "sweep", "all"))
     ap.add_argument("--quick", action="store_true", help="a few cells of each, asserting the invariants (<1 min)")
     ap.add_argument("--out", default=None, help="output folder (default: <repo>/bench/results)")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     ap.add_argument("--long-frames", type=int, default=None, help="frames of the stability long runs (default 1e5)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="worker processes for the stability grid and the accuracy errors (timings stay serial); "
+                         "for the sweep part, the workers compared with one (default: all cores, at least 2)")
     args = ap.parse_args(argv)
+    if args.which == "sweep" and args.quick and args.out is None:  # a quick run leaves bench/results/ alone
+        import tempfile
+
+        args.out = tempfile.mkdtemp(prefix="rope_sim_bench_sweep_quick_")
     out = R.results_dir(args.out)
     info = R.machine_info()
     t0 = time.perf_counter()
@@ -167,19 +174,24 @@ def main(argv=None) -> int:
     if "accuracy" in which:
         from . import accuracy
 
-        results["accuracy"] = accuracy.run(out, quick=args.quick, quiet=args.quiet)
+        results["accuracy"] = accuracy.run(out, quick=args.quick, quiet=args.quiet, workers=args.workers)
         if args.quick:
             results["hooke"] = settled_hooke()
     if "stability" in which:
         from . import stability
 
-        results["stability"] = stability.run(out, quick=args.quick, quiet=args.quiet, long_frames=args.long_frames)
+        results["stability"] = stability.run(out, quick=args.quick, quiet=args.quiet, long_frames=args.long_frames,
+                                             workers=args.workers)
     if "scaling" in which:
         from . import scaling
 
         results["scaling"] = scaling.run(out, quick=args.quick, quiet=args.quiet)
+    if args.which == "sweep":
+        from . import sweepbench
+
+        results["sweep"] = sweepbench.run(out, quick=args.quick, quiet=args.quiet, workers=args.workers)
     wall = time.perf_counter() - t0
-    rows = checks(results, args.quick)
+    rows = checks(results, args.quick) + results.get("sweep", {}).get("checks", [])
     suffix = "_quick" if args.quick else ""
     name = f"summary{suffix}.md" if args.which == "all" else f"summary_{args.which}{suffix}.md"
     (out / name).write_text(summary_markdown(info, results, rows, args.quick, wall))

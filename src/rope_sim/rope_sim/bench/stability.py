@@ -138,6 +138,20 @@ def run_cell(engine: str, cell: dict, seconds: float, every: int = 1) -> dict:
             "max_stretch": state["stretch"], "cost": run.cost}
 
 
+def grid_jobs(quick: bool) -> list[tuple]:
+    """The distinct (engine, cell) runs of the grid (cells an engine has no axis for are shared)."""
+    jobs, seen = [], set()
+    for eng in ENGINES:
+        if quick and eng not in ("spring", "rigid", "straight"):
+            continue
+        for c in cells(quick):
+            key = (eng, tuple(sorted(_canonical(eng, c).items())))
+            if key not in seen:
+                seen.add(key)
+                jobs.append((eng, _canonical(eng, c)))
+    return jobs
+
+
 def _cell_job(job: tuple) -> dict:
     return run_cell(*job)
 
@@ -161,15 +175,7 @@ def grid_results(jobs: list[tuple], seconds: float, quiet: bool = False, workers
 def run(out_dir, quick: bool = False, quiet: bool = False, long_frames: int | None = None, workers: int = 1) -> dict:
     seconds = QUICK_SECONDS if quick else SECONDS
     grid = cells(quick)
-    jobs, seen = [], set()
-    for eng in ENGINES:
-        if quick and eng not in ("spring", "rigid", "straight"):
-            continue
-        for c in grid:
-            key = (eng, tuple(sorted(_canonical(eng, c).items())))
-            if key not in seen:
-                seen.add(key)
-                jobs.append((eng, _canonical(eng, c)))
+    jobs = grid_jobs(quick)
     results = grid_results(jobs, seconds, quiet=quiet, workers=workers)
     rows = []
     for eng in ENGINES:

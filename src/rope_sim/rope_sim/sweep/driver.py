@@ -49,27 +49,40 @@ def pending(sweep: Sweep, out_dir: str, retry_failed: bool = False) -> list[Run]
 
 def _status(out: Outcome) -> tuple[str, str]:
     if out.ok:
-        return ("fault" if out.value["result"]["figures"]["fault"] else "ok"), ""
+        return ("fault" if out.value["figures"]["fault"] else "ok"), ""
     kind = out.error.split(":", 1)[0]
     return (kind if kind in FAILED else "exception"), out.error
 
 
-def _record(sweep: Sweep, run: Run, out: Outcome) -> dict:
+def _meta(sweep: Sweep, run: Run, out: Outcome) -> dict:
     status, error = _status(out)
-    meta = {"id": run.id, "index": run.index, "values": run.values, "repeat": run.repeat, "status": status,
+    return {"id": run.id, "index": run.index, "values": run.values, "repeat": run.repeat, "status": status,
             "error": error, "wall_s": out.wall, "host": out.host, "lost": out.lost,
             "machine": out.value.get("machine", "") if out.ok else "", "commit": ident.commit(),
             "code": sweep.code, "versions": ident.versions_text(), "spec": sweep.path}
+
+
+def _save(sweep: Sweep, out_dir: str, run: Run, out: Outcome) -> dict:
+    """Write the run's JSON; return its table row."""
+    meta = _meta(sweep, run, out)
+    path = run_path(out_dir, run)
     if out.ok:
-        return {"sweep": meta, **out.value["result"]}
-    return {"sweep": meta, "params": run.data.get("params", {}), "samples": [], "events": [],
-            **({"trace": out.trace} if out.trace else {})}
+        # the worker's JSON object with "sweep" spliced in front: no decoding and re-encoding here
+        body = out.value["json"]
+        assert body.startswith("{") and len(body) > 2
+        _write_text(path, '{"sweep": ' + json.dumps(meta) + ", " + body[1:])
+        return table.row({"sweep": meta, "figures": out.value["figures"], "summary": out.value["summary"]},
+                         sweep.axes)
+    rec = {"sweep": meta, "params": run.data.get("params", {}), "samples": [], "events": [],
+           **({"trace": out.trace} if out.trace else {})}
+    _write_text(path, json.dumps(rec, allow_nan=True))
+    return table.row(rec, sweep.axes)
 
 
-def _write_json(path: str, data) -> None:
+def _write_text(path: str, text: str) -> None:
     tmp = f"{path}.tmp"
     with open(tmp, "w") as f:
-        json.dump(data, f, allow_nan=True)  # compact: a 1000-run sweep writes them on the workers' cores
+        f.write(text)
     os.replace(tmp, path)
 
 
@@ -105,9 +118,7 @@ def execute(sweep: Sweep, out_dir: str, *, workers: int | None = None, scheduler
             run = todo[i]
             if out.ok and out.value.get("rrd") is not None:
                 _write_bytes(run_path(out_dir, run, "rrd"), out.value["rrd"])
-            rec = _record(sweep, run, out)
-            _write_json(run_path(out_dir, run), rec)
-            known[run.id] = table.row(rec, sweep.axes)
+            known[run.id] = _save(sweep, out_dir, run, out)
             run_wall += out.wall
             ran += 1
     finally:

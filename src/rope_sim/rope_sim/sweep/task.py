@@ -6,6 +6,7 @@ written to a cache folder there when the spec's level path is missing or differs
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import tempfile
@@ -79,7 +80,9 @@ def figures(fig: Figures, result: dict) -> dict:
 
 
 def run_scenario(task: dict) -> dict:
-    """The worker's job: {"result": the scenario runner's result + "figures", "rrd": bytes | None}."""
+    """The worker's job: the scenario runner's result + "figures" encoded as JSON here (a parent
+    serving many workers must not spend its time encoding), the figures and summary again for
+    the table, and the .rrd's bytes when recording."""
     data = dict(task["data"])
     data["level"] = _level_file(task["level_path"], task["level_bytes"])
     scn = parse_scenario(data, task["scenario_path"])
@@ -106,4 +109,5 @@ def run_scenario(task: dict) -> dict:
     result["figures"] = figures(fig, result)
     from .ident import machine
 
-    return {"result": result, "rrd": rrd, "machine": machine()}
+    return {"json": json.dumps(result, allow_nan=True), "figures": result["figures"], "summary": result["summary"],
+            "rrd": rrd, "machine": machine()}
