@@ -2,9 +2,8 @@
 
 ``run_tasks(fn, items, ...)`` calls ``fn(item)`` once per item and yields ``(index, Outcome)`` as
 runs finish. A run's own failure (an exception, its time limit) becomes a failed Outcome and the
-sweep goes on; a run whose worker process died is run again (alone, so that a run which kills
-its worker cannot take innocent runs down with it) and recorded as failed only after it lost
-its worker twice on its own. ``fn`` must be importable by the workers (a module-level function).
+sweep goes on; a run whose worker process died is run again (pool.py, dask_backend.py).
+``fn`` must be importable by the workers (a module-level function).
 """
 from __future__ import annotations
 
@@ -21,7 +20,6 @@ from typing import Any, Callable, Iterator, Sequence
 # or numba threads each.
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
-MAX_LOST = 2  # times a run may lose its worker while running alone before it is recorded as failed
 
 
 class TimeLimit(BaseException):
@@ -88,11 +86,6 @@ def _main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def _worker_init() -> None:
-    for var in THREAD_VARS:
-        os.environ[var] = "1"
-
-
 def default_workers() -> int:
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -122,7 +115,9 @@ def run_tasks(fn: Callable, items: Sequence, *, workers: int | None = None, sche
         elif inline and (workers or default_workers()) == 1:
             gen = ((i, call(fn, it, time_limit)) for i, it in enumerate(items))
         else:
-            gen = _run_pool(fn, items, workers or default_workers(), time_limit)
+            from .pool import run_pool
+
+            gen = run_pool(fn, items, workers or default_workers(), time_limit)
         for i, out in gen:
             if bar is not None:
                 bar.update(1)
@@ -145,77 +140,3 @@ def _bar(total: int, desc: str):
     from tqdm import tqdm
 
     return tqdm(total=total, desc=desc, leave=False, dynamic_ncols=True)
-
-
-class _ThreadEnv:
-    """The one-thread variables set while the pool's processes start (they inherit them)."""
-
-    def __enter__(self):
-        self.saved = {v: os.environ.get(v) for v in THREAD_VARS}
-        for v in THREAD_VARS:
-            os.environ[v] = "1"
-
-    def __exit__(self, *exc):
-        for v, old in self.saved.items():
-            if old is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = old
-
-
-def _run_pool(fn, items, workers: int, time_limit) -> Iterator[tuple[int, Outcome]]:
-    import concurrent.futures as cf
-    import multiprocessing as mp
-    from concurrent.futures.process import BrokenProcessPool
-
-    ctx = mp.get_context("spawn")  # no inherited threads or locks from the caller
-    todo = list(range(len(items)))
-    todo.reverse()  # pop() from the end keeps the items' order
-    lost = [0] * len(items)
-    window = 2 * workers  # enough queued work that no worker waits for the parent
-    with _ThreadEnv():
-        while todo:
-            pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
-            running: dict = {}
-            broken = False
-            try:
-                while (todo or running) and not broken:
-                    while todo and len(running) < window:
-                        # a run that lost its worker runs alone, so a second loss is its own
-                        if lost[todo[-1]] and running:
-                            break
-                        i = todo.pop()
-                        running[pool.submit(call, fn, items[i], time_limit)] = i
-                        if lost[i]:
-                            break
-                    done, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
-                    for fut in done:
-                        i = running.pop(fut)
-                        try:
-                            out = fut.result()
-                        except BrokenProcessPool:
-                            broken = True
-                            running[fut] = i
-                            continue
-                        out.lost = lost[i]
-                        yield i, out
-            finally:
-                # a break loses the pool's processes; unfinished runs go back to the queue
-                pool.shutdown(wait=True, cancel_futures=True)
-            if broken:
-                alone = len(running) == 1
-                for fut, i in running.items():
-                    if fut.done() and not fut.cancelled() and fut.exception() is None:
-                        out = fut.result()
-                        out.lost = lost[i]
-                        yield i, out
-                        continue
-                    if alone:
-                        lost[i] += 1
-                    else:
-                        lost[i] = max(lost[i], 1)  # suspect: retried alone
-                    if lost[i] > MAX_LOST:
-                        yield i, Outcome(False, None, f"worker lost: the worker process died {MAX_LOST} times "
-                                                      f"while running this run alone", lost=lost[i])
-                    else:
-                        todo.append(i)
