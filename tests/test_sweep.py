@@ -233,8 +233,8 @@ def test_generic_tasks_failures_and_lost_workers(tmp_path):
     outs = run_all(die_once, [(x, marker) for x in range(6)], workers=2, progress=False)
     assert all(o.ok for o in outs) and [o.value for o in outs] == [100 + x for x in range(6)]
     assert outs[2].lost >= 1 and os.path.exists(marker)  # its worker died; it ran again
-    outs = run_all(always_die, range(4), workers=2, progress=False)
-    assert [o.ok for o in outs] == [True, False, True, True]
+    outs = run_all(always_die, range(3), workers=2, progress=False)
+    assert [o.ok for o in outs] == [True, False, True] and outs[1].lost == 3
     assert outs[1].error.startswith("worker lost")
 
 

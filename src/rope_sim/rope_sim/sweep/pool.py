@@ -82,6 +82,8 @@ class _Worker:
 
 
 def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | None) -> Iterator[tuple[int, Outcome]]:
+    if not items:
+        return
     ctx = mp.get_context("spawn")  # no inherited threads or locks from the caller
     todo = collections.deque(range(len(items)))
     lost = [0] * len(items)
