@@ -238,6 +238,23 @@ def test_generic_tasks_failures_and_lost_workers(tmp_path):
     assert outs[1].error.startswith("worker lost")
 
 
+def stuck(x):
+    """Ignores its timer signal, as a run stuck in compiled code would."""
+    if x == 1:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+        time.sleep(60)
+    return x
+
+
+def test_a_run_that_ignores_its_time_limit_is_killed(monkeypatch):
+    from rope_sim.sweep import pool
+
+    monkeypatch.setattr(pool, "KILL_GRACE", 0.5)
+    outs = run_all(stuck, range(3), workers=2, progress=False, time_limit=0.3)
+    assert [o.ok for o in outs] == [True, False, True]
+    assert outs[1].error.startswith("time limit: killed")
+
+
 def test_progress_bar_only_on_a_terminal(capsys, monkeypatch):
     list(run_tasks(square_or_fail, [1, 2], workers=1))
     assert capsys.readouterr().err == ""

@@ -26,6 +26,7 @@ KILL_GRACE = 10.0  # s past the time limit before the parent kills a run that di
 def _serve(conn) -> None:
     for var in THREAD_VARS:
         os.environ[var] = "1"
+    conn.send("ready")  # the time limit counts from here, not from the process start
     while True:
         try:
             msg = conn.recv()
@@ -59,6 +60,7 @@ class _Worker:
                     os.environ[v] = old
         self.task: int | None = None
         self.started = 0.0
+        self.ready = False
 
     def give(self, i: int, fn, item, limit) -> bool:
         try:
@@ -91,19 +93,23 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
     try:
         while todo or any(w.task is not None for w in pool):
             for w in pool:
-                if w.task is None and todo:
+                if w.ready and w.task is None and todo:
                     i = todo.popleft()
                     if not w.give(i, fn, items[i], time_limit):
                         todo.appendleft(i)  # its death is seen below
-            busy = [w for w in pool if w.task is not None]
-            ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in pool], timeout=1.0))
+            listen = [w.conn for w in pool if w.task is not None or not w.ready]
+            ready = set(wait(listen + [w.proc.sentinel for w in pool], timeout=1.0))
             for k, w in enumerate(pool):
-                if w.conn in ready or (w.task is not None and w.proc.sentinel in ready and _poll(w)):
+                if w.conn in ready or (w.proc.sentinel in ready and _poll(w)):
                     try:
-                        i, out = w.conn.recv()
+                        msg = w.conn.recv()
                     except (EOFError, OSError):
                         ready.add(w.proc.sentinel)
                     else:
+                        if msg == "ready":
+                            w.ready = True
+                            continue
+                        i, out = msg
                         w.task = None
                         out.lost = lost[i]
                         yield i, out
