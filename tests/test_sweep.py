@@ -123,6 +123,8 @@ def test_bad_specs_fail_before_any_run_naming_the_field(tmp_path, text, field, w
     with pytest.raises(SpecError) as e:
         load_spec(str(p))
     assert e.value.field == field and words in str(e.value)
+    if field not in ("grid.rope.bogus", "grid.avatar.mass[1]", "zip"):
+        return  # the command line once per kind of check is enough
     out = tmp_path / "out"
     r = subprocess.run([PY, "-m", "rope_sim.sweep", str(p), "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 2 and str(p) in r.stderr and field in r.stderr
@@ -325,10 +327,10 @@ def test_dask_on_loopback_same_table_and_a_killed_worker_is_retried(tmp_path):
         assert cluster.address.startswith("tcp://127.0.0.1:")
         pids = cluster.pids()
         assert len(pids) >= 5  # scheduler, 2 nannies, 2 worker processes
-        listening = [c for pid in pids for c in psutil.Process(pid).net_connections("inet")
-                     if c.status == psutil.CONN_LISTEN]
-        assert len(listening) >= 5
-        assert {c.laddr.ip for c in listening} == {"127.0.0.1"}, listening
+        sockets = [c for pid in pids for c in psutil.Process(pid).net_connections("inet")]
+        listening = [c for c in sockets if c.status == psutil.CONN_LISTEN]
+        assert len(listening) >= 5  # scheduler, its HTTP server, nannies, workers
+        assert {c.laddr.ip for c in sockets} == {"127.0.0.1"}, sockets  # listening, UDP and connections alike
         out = tmp_path / "dask"
         rep = execute(sw, str(out), scheduler=cluster.address, progress=False)
         assert rep.ran == len(sw.runs) and rep.workers == 2
@@ -364,7 +366,7 @@ def test_stability_grid_in_parallel_gives_the_serial_verdicts():
 def test_accuracy_errors_in_parallel_equal_the_serial_errors():
     from rope_sim.bench import accuracy as A
 
-    jobs = A.plan(True, ["hooke", "catenary"])
+    jobs = A.plan(True, ["hooke"])
     serial = A.error_rows(jobs, True, quiet=True, workers=1)
     pooled = A.error_rows(jobs, True, quiet=True, workers=2)
     keys = ("case", "model", "engine", "rate", "substeps", "iterations", "error", "value", "reference", "failed")

@@ -61,6 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:
         print(f"sweep: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"sweep: interrupted; the finished runs are in {args.out}/runs and results.csv: run the same "
+              f"command again to do the rest", file=sys.stderr)
+        return 130
     where = f"Dask at {args.scheduler}" if args.scheduler else f"{rep.workers} local worker(s)"
     line = (f"sweep: {rep.planned} runs: {rep.ran} run now on {where}, {rep.skipped} kept from before; "
             f"{rep.failed} failed, {rep.faults} with faults; {rep.wall:.1f} s wall")
