@@ -92,13 +92,10 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
     pool = [_Worker(ctx) for _ in range(max(1, min(workers, len(items))))]
     try:
         while todo or any(w.task is not None for w in pool):
-            for w in pool:
-                if w.ready and w.task is None and todo:
-                    i = todo.popleft()
-                    if not w.give(i, fn, items[i], time_limit):
-                        todo.appendleft(i)  # its death is seen below
+            _assign(pool, todo, fn, items, time_limit)
             listen = [w.conn for w in pool if w.task is not None or not w.ready]
             ready = set(wait(listen + [w.proc.sentinel for w in pool], timeout=1.0))
+            done = []
             for k, w in enumerate(pool):
                 if w.conn in ready or (w.proc.sentinel in ready and _poll(w)):
                     try:
@@ -108,11 +105,11 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
                     else:
                         if msg == "ready":
                             w.ready = True
-                            continue
-                        i, out = msg
-                        w.task = None
-                        out.lost = lost[i]
-                        yield i, out
+                        else:
+                            i, out = msg
+                            w.task = None
+                            out.lost = lost[i]
+                            done.append((i, out))
                         continue
                 stuck = (time_limit and w.task is not None
                          and time.monotonic() - w.started > time_limit + KILL_GRACE)
@@ -123,21 +120,32 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
                     if i is None:
                         continue
                     if stuck:
-                        yield i, Outcome(False, None, f"time limit: killed after {time_limit:g} s + "
-                                                      f"{KILL_GRACE:g} s", wall=time.monotonic() - w.started)
+                        done.append((i, Outcome(False, None, f"time limit: killed after {time_limit:g} s + "
+                                                             f"{KILL_GRACE:g} s", wall=time.monotonic() - w.started)))
                         continue
                     lost[i] += 1
                     if lost[i] >= MAX_LOST:
-                        yield i, Outcome(False, None, f"worker lost: the worker process died {lost[i]} times "
-                                                      "while running this run", lost=lost[i])
+                        done.append((i, Outcome(False, None, f"worker lost: the worker process died {lost[i]} "
+                                                             "times while running this run", lost=lost[i])))
                     else:
                         todo.appendleft(i)
+            # the idle workers get their next run before the caller handles (writes) the results
+            _assign(pool, todo, fn, items, time_limit)
+            yield from done
     finally:
         for w in pool:
             w.stop()
         for w in pool:
             w.proc.join(2)
             w.kill()
+
+
+def _assign(pool, todo, fn, items, time_limit) -> None:
+    for w in pool:
+        if w.ready and w.task is None and todo:
+            i = todo.popleft()
+            if not w.give(i, fn, items[i], time_limit):
+                todo.appendleft(i)  # its death is seen by the caller's loop
 
 
 def _poll(w: _Worker) -> bool:
