@@ -3,7 +3,8 @@
 Each run is one Dask task calling ``runner.call``, so the run's own failure comes back as a
 failed Outcome. A worker that dies is Dask's business: its scheduler gives the task to another
 worker (up to ``distributed.scheduler.allowed-failures`` times, 3 by default), and only then
-does the run come back as "worker lost". Workers need rope_sim importable (the same version),
+does the run come back as "worker lost". The scheduler and the workers need rope_sim importable
+(the same version; the scheduler unpickles the tasks too),
 and should be started with ``--nthreads 1`` (one compute thread per worker; Dask's nanny
 already sets OMP/MKL/OPENBLAS_NUM_THREADS=1 in the processes it starts).
 """
