@@ -78,6 +78,9 @@ repeats: 2
     p = write_spec(tmp_path, "scenario: hang_still\ngrid:\n  rope.min_length: [1.0, 15.0]\n"
                              "  rope.max_length: [20.0, 30.0]\n")
     assert len(load_spec(str(p)).runs) == 4
+    p = write_spec(tmp_path, "scenario: hang_still\nset: {rope.min_length: 15.0}\ngrid:\n"
+                             "  rope.max_length: [20.0, 30.0]\n")
+    assert len(load_spec(str(p)).runs) == 2
 
 
 def test_run_ids_cover_values_scenario_level_and_code(tmp_path, monkeypatch):

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..core.params import ParamError, check_value
-from ..core.scenario import ScenarioError, _params, parse_scenario
+from ..core.scenario import ScenarioError, _params, load_scenario, parse_scenario
 from .ident import code_version, run_id, sha256_file
 
 SPEC_KEYS = {"description", "scenario", "set", "grid", "zip", "repeats", "duration", "time_limit", "record"}
@@ -165,7 +165,7 @@ def _check(spec_path: str, base: dict, scenario_path: str, params: dict, fieldna
         raise SpecError(spec_path, fieldname.format(name=e.field), f"{e.problem} (in {e.path})") from None
 
 
-def _check_axis(spec_path: str, where: str, name: str, values: list) -> None:
+def _check_axis(spec_path: str, where: str, name: str, values: list, indexed: bool = True) -> None:
     """An axis's name and each of its values on their own (the parameter table's checks); the
     combinations are checked by the scenario parser once the grid is expanded."""
     try:
@@ -176,7 +176,7 @@ def _check_axis(spec_path: str, where: str, name: str, values: list) -> None:
         try:
             check_value(name, v)
         except ParamError as e:
-            raise SpecError(spec_path, f"{where}.{name}[{i}]", e.reason) from None
+            raise SpecError(spec_path, f"{where}.{name}" + (f"[{i}]" if indexed else ""), e.reason) from None
 
 
 def load_spec(path: str) -> Sweep:
@@ -189,12 +189,14 @@ def load_spec(path: str) -> Sweep:
     if not isinstance(data.get("scenario"), str) or not data["scenario"]:
         raise SpecError(path, "scenario", "required: a scenario file (relative to the spec) or a name in scenarios/")
     scenario_path = find_scenario(path, data["scenario"])
-    base = read_yaml(scenario_path, ScenarioError)
-    try:
-        scn = parse_scenario(base, scenario_path)
+    try:  # the scenario as the scenario runner reads it (plain YAML)
+        scn = load_scenario(scenario_path)
     except ScenarioError as e:
         raise SpecError(path, "scenario", str(e)) from None
-    base = dict(base)
+    import yaml
+
+    with open(scenario_path, "rb") as f:
+        base = dict(yaml.safe_load(f.read().decode("utf-8")))
     base["level"] = str(scn.level_path)  # absolute: the run's scenario may be parsed anywhere
     if "duration" in data:
         base["duration"] = data["duration"]
@@ -202,8 +204,9 @@ def load_spec(path: str) -> Sweep:
     fixed = data.get("set") or {}
     if not isinstance(fixed, dict):
         raise SpecError(path, "set", f"expected a mapping of parameter name -> value, got {fixed!r}")
+    for name, value in fixed.items():
+        _check_axis(path, "set", str(name), [value], indexed=False)
     params0 = {**scn.params, **fixed}
-    _check(path, base, scenario_path, params0, "set.{name}")
     axes, groups = _axes(path, data)
     for name, values in axes:
         _check_axis(path, "grid", name, values)
