@@ -36,7 +36,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pymunk-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
-  <!-- Optional, only for `python -m rope_sim.sweep ... --scheduler ADDRESS` (a Dask cluster):
+  <!-- Optional, only for sweeps on a Dask cluster (rope_sim.sweep with a scheduler address):
        pip install dask==2026.8.0 distributed==2026.8.0 (the pins of requirements.txt); the local
        process pool needs nothing beyond the standard library. -->
 
