@@ -338,6 +338,10 @@ def test_dask_on_loopback_same_table_and_a_killed_worker_is_retried(tmp_path):
         rep = execute(sw, str(out), scheduler=cluster.address, progress=False)
         assert rep.ran == len(sw.runs) and rep.workers == 2
         assert physics(out, sw.axes) == physics(ref, sw.axes)
+        # the time limit holds in Dask's worker threads too (checked at every step)
+        lim = load_spec(str(write_spec(tmp_path, "scenario: hang_still\ngrid:\n  avatar.mass: [2.0]\n", "l.yaml")))
+        execute(lim, str(tmp_path / "lim"), scheduler=cluster.address, progress=False, time_limit=0.05)
+        assert table(tmp_path / "lim")[0]["status"] == "time limit"
         # kill a worker process (its nanny starts another) in the middle of a second sweep
         out2 = tmp_path / "dask2"
         code = (f"from rope_sim.sweep import load_spec, execute; "

@@ -11,6 +11,7 @@ import os
 import signal
 import socket
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -38,13 +39,14 @@ class Outcome:
     trace: str = field(default="", repr=False)
 
 
-_deadline: float | None = None
+_local = threading.local()  # the current run's deadline, per thread (a Dask worker may have several)
 
 
 def check_deadline() -> None:
     """Raise TimeLimit when the current run is past its limit (long loops call this; the local
     pool also enforces the limit with a timer signal, Dask's worker threads cannot)."""
-    if _deadline is not None and time.perf_counter() > _deadline:
+    deadline = getattr(_local, "deadline", None)
+    if deadline is not None and time.perf_counter() > deadline:
         raise TimeLimit("time limit")
 
 
@@ -54,10 +56,9 @@ def _on_alarm(signum, frame):
 
 def call(fn: Callable, item: Any, time_limit: float | None) -> Outcome:
     """Run one task in the worker, turning its failure into an Outcome."""
-    global _deadline
     use_alarm = bool(time_limit) and hasattr(signal, "setitimer") and _main_thread()
     t0 = time.perf_counter()
-    _deadline = t0 + time_limit if time_limit else None
+    _local.deadline = t0 + time_limit if time_limit else None
     old = None
     try:
         if use_alarm:
@@ -77,12 +78,10 @@ def call(fn: Callable, item: Any, time_limit: float | None) -> Outcome:
         return Outcome(False, None, f"exception: {type(e).__name__}: {e}", wall=time.perf_counter() - t0,
                        host=socket.gethostname(), trace=traceback.format_exc(limit=8))
     finally:
-        _deadline = None
+        _local.deadline = None
 
 
 def _main_thread() -> bool:
-    import threading
-
     return threading.current_thread() is threading.main_thread()
 
 
