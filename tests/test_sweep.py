@@ -260,6 +260,20 @@ def test_a_run_that_ignores_its_time_limit_is_killed(monkeypatch):
     assert outs[1].error.startswith("time limit: killed")
 
 
+SEEN = []
+
+
+def note(x):
+    SEEN.append(x)
+    return -x
+
+
+def test_longest_first_starts_the_costliest_and_keeps_the_items_order():
+    SEEN.clear()
+    outs = run_all(note, [3, 1, 4, 1, 5], workers=1, progress=False, longest_first=lambda x: x)
+    assert SEEN == [5, 4, 3, 1, 1] and [o.value for o in outs] == [-3, -1, -4, -1, -5]
+
+
 def test_progress_bar_only_on_a_terminal(capsys, monkeypatch):
     list(run_tasks(square_or_fail, [1, 2], workers=1))
     assert capsys.readouterr().err == ""

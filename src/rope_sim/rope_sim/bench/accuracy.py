@@ -445,13 +445,21 @@ def _cost_one(case: str, model: str, engine: str, s, quick: bool) -> tuple[float
     return run.cost, time.perf_counter() - t0
 
 
+def _work(arg) -> float:
+    """A run's rough cost for the order of a parallel sweep: simulated seconds x substeps a second."""
+    (case, _model, _engine, (rate, substeps, _it)), quick = arg
+    c = CASES[case]
+    return (c.quick_seconds if quick else c.seconds) * rate * substeps
+
+
 def error_rows(jobs: list[tuple], quick: bool, quiet: bool = False, workers: int = 1) -> list[dict]:
     """run_one of every job through the sweep runner, in the jobs' order; on more than one
     worker the errors come from a local pool and each cost is then timed serially here."""
     from ..sweep import run_all
 
     outs = run_all(_error_job, [(job, quick) for job in jobs], workers=workers, progress=not quiet,
-                   desc="accuracy" if workers == 1 else "accuracy errors")
+                   desc="accuracy" if workers == 1 else "accuracy errors",
+                   longest_first=None if workers == 1 else _work)
     rows = []
     for job, out in zip(jobs, outs):
         if not out.ok:

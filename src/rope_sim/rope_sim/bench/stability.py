@@ -163,7 +163,8 @@ def grid_results(jobs: list[tuple], seconds: float, quiet: bool = False, workers
     from ..sweep import run_all
 
     outs = run_all(_cell_job, [(eng, c, seconds) for eng, c in jobs], workers=workers,
-                   progress=not quiet, desc="stability grid")
+                   progress=not quiet, desc="stability grid",
+                   longest_first=None if workers == 1 else (lambda job: job[1]["rate"] * job[1]["segments"]))
     results = {}
     for (eng, c), out in zip(jobs, outs):
         if not out.ok:

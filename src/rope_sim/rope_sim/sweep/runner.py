@@ -126,12 +126,17 @@ def run_tasks(fn: Callable, items: Sequence, *, workers: int | None = None, sche
             bar.close()
 
 
-def run_all(fn: Callable, items: Sequence, **kw) -> list[Outcome]:
-    """The outcomes of run_tasks in the order of ``items``."""
+def run_all(fn: Callable, items: Sequence, *, longest_first: Callable | None = None, **kw) -> list[Outcome]:
+    """The outcomes of run_tasks in the order of ``items``. ``longest_first(item)``: an estimate
+    of an item's cost; the costliest start first, so that no long run is left for the end while
+    the other workers idle."""
     items = list(items)
+    order = list(range(len(items)))
+    if longest_first is not None:
+        order.sort(key=lambda i: -longest_first(items[i]))
     out: list[Outcome | None] = [None] * len(items)
-    for i, o in run_tasks(fn, items, **kw):
-        out[i] = o
+    for j, o in run_tasks(fn, [items[i] for i in order], **kw):
+        out[order[j]] = o
     return out  # type: ignore[return-value]
 
 
