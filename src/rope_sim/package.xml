@@ -39,6 +39,9 @@
   <!-- Tiled maps are read by pytiled-parser (pure Python; needs attrs and typing-extensions).
        It has no rosdep key: install it with pip, pinned as in requirements.txt:
        pip install pytiled-parser==2.2.9 attrs==26.1.0 typing-extensions==4.16.0 -->
+  <!-- Optional, only for sweeps on a Dask cluster (rope_sim.sweep with a scheduler address):
+       pip install dask==2026.8.0 distributed==2026.8.0 (the pins of requirements.txt); the local
+       process pool needs nothing beyond the standard library. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -150,7 +150,7 @@ def summary_markdown(info: dict, results: dict, check_rows: list[dict], quick: b
              "scaling runs): the machine is shared, noise only adds time. Costs are wall seconds per simulated "
              "second (s/s) or µs per 1/60 s step.", "", "## Goals and invariants", ""]
     lines.append(R.md_table(check_rows, ["check", "value", "limit", "met", "note"]))
-    for key in ("accuracy", "stability", "scaling", "speed"):
+    for key in ("accuracy", "stability", "scaling", "speed", "sweep"):
         if key in results:
             lines += ["", f"## {key.capitalize()}", "", results[key]["markdown"]]
     return "\n".join(lines) + "\n"
@@ -158,12 +158,15 @@ def summary_markdown(info: dict, results: dict, check_rows: list[dict], quick: b
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rope_sim.bench", description=__doc__)
-    ap.add_argument("which", choices=("accuracy", "stability", "scaling", "speed", "all"))
+    ap.add_argument("which", choices=("accuracy", "stability", "scaling", "speed", "sweep", "all"))
     ap.add_argument("--quick", action="store_true", help="a few cells of each, asserting the invariants")
     ap.add_argument("--out", default=None,
                     help="output folder (default: <repo>/bench/results, or <repo>/artifacts/bench-quick with --quick)")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     ap.add_argument("--long-frames", type=int, default=None, help="frames of the stability long runs (default 1e5)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="worker processes for the stability grid and the accuracy errors (timings stay serial); "
+                         "for the sweep part, the workers compared with one (default: all cores, at least 2)")
     args = ap.parse_args(argv)
     out = R.results_dir(args.out, quick=args.quick)
     info = R.machine_info()
@@ -173,13 +176,14 @@ def main(argv=None) -> int:
     if "accuracy" in which:
         from . import accuracy
 
-        results["accuracy"] = accuracy.run(out, quick=args.quick, quiet=args.quiet)
+        results["accuracy"] = accuracy.run(out, quick=args.quick, quiet=args.quiet, workers=args.workers)
         if args.quick:
             results["hooke"] = settled_hooke()
     if "stability" in which:
         from . import stability
 
-        results["stability"] = stability.run(out, quick=args.quick, quiet=args.quiet, long_frames=args.long_frames)
+        results["stability"] = stability.run(out, quick=args.quick, quiet=args.quiet, long_frames=args.long_frames,
+                                             workers=args.workers)
     if "scaling" in which:
         from . import scaling
 
@@ -188,8 +192,12 @@ def main(argv=None) -> int:
         from . import speed
 
         results["speed"] = speed.run(out, quick=args.quick, quiet=args.quiet)
+    if args.which == "sweep":
+        from . import sweepbench
+
+        results["sweep"] = sweepbench.run(out, quick=args.quick, quiet=args.quiet, workers=args.workers)
     wall = time.perf_counter() - t0
-    rows = checks(results, args.quick)
+    rows = checks(results, args.quick) + results.get("sweep", {}).get("checks", [])
     suffix = "_quick" if args.quick else ""
     name = f"summary{suffix}.md" if args.which == "all" else f"summary_{args.which}{suffix}.md"
     (out / name).write_text(summary_markdown(info, results, rows, args.quick, wall))
