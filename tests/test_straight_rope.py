@@ -373,21 +373,17 @@ def test_the_feet_cannot_hold_against_a_fixed_end():
 
 
 def _trajectory(fast: bool, make, inputs) -> np.ndarray:
-    from rope_sim.core.ropes import straight
+    from rope_sim.core.ropes.base import RopeOptions
 
-    old = straight.PINNED_FAST_PATH
-    straight.PINNED_FAST_PATH = fast
-    try:
-        world = make()
-        out = []
-        for f in range(len(inputs)):
-            world.set_input(*inputs[f])
-            world.step()
-            b = world.avatar.body
-            out.append((b.position.x, b.position.y, b.velocity.x, b.velocity.y, world.rope.tension, world.rope.passes))
-        return np.array(out)
-    finally:
-        straight.PINNED_FAST_PATH = old
+    world = make()
+    world.rope.ctx.options = RopeOptions(pinned_fast_path=fast)
+    out = []
+    for f in range(len(inputs)):
+        world.set_input(*inputs[f])
+        world.step()
+        b = world.avatar.body
+        out.append((b.position.x, b.position.y, b.velocity.x, b.velocity.y, world.rope.tension, world.rope.passes))
+    return np.array(out)
 
 
 def _standing_world():

@@ -1,8 +1,20 @@
-"""Rope models behind one interface (base.Rope): spring, rigid and straight."""
-from .base import Anchor, Rope, RopeContext
+"""Rope models behind one interface (base.Rope): spring, rigid and straight.
+
+base.py          the interface, RopeContext (what the world hands a rope), RopeOptions, reeling
+chain.py         the spring and rigid ropes: point masses projected by chain_solver.py
+body_mirror.py   the chain's state exchange with pymunk
+chain_solver.py  the chain's length projection
+contact.py       rope points against the level's blocks
+straight.py      the straight rope's state and hooks
+wrap.py          where the straight rope wraps and unwraps
+projection.py    the straight rope's projections
+coupling.py      rope ends on rigid bodies: effective masses and corrections
+grip.py          the feet's hold on the rope, for every rope kind
+"""
+from .base import Anchor, Rope, RopeContext, RopeOptions
 from .chain import RigidRope, SpringRope
 from .straight import StraightRope
 
 ROPE_TYPES = {"spring": SpringRope, "rigid": RigidRope, "straight": StraightRope}
 
-__all__ = ["Anchor", "Rope", "RopeContext", "ROPE_TYPES", "SpringRope", "RigidRope", "StraightRope"]
+__all__ = ["Anchor", "Rope", "RopeContext", "RopeOptions", "ROPE_TYPES", "SpringRope", "RigidRope", "StraightRope"]

@@ -29,6 +29,7 @@ from . import chain_solver
 from .base import ROPE_FILTER, Anchor, Rope, RopeContext
 from .body_mirror import BodyMirror
 from .coupling import apply_correction, is_dynamic, point_inverse_mass
+from .grip import holds
 
 TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
 MAX_STRETCH = 3.0  # a chain longer than this many times its rest length has blown up
@@ -277,15 +278,15 @@ class ChainRope(Rope):
         return xn, lam
 
     def _feet_hold(self, xn: np.ndarray, lam: np.ndarray, grip: float, mass: float, h: float) -> bool:
-        """Whether the avatar's feet can take the pull the fixed-end projection needed: sideways
-        within ``grip`` (N) and upwards less than its weight (more lifts it off the ground)."""
+        """Whether the avatar's feet can take the pull the fixed-end projection needed (grip.py:
+        the held projection fixes the avatar in both directions, so its weight counts too)."""
         d = xn[-2] - xn[-1]  # the rope pulls the avatar along its last segment
         length = abs(d)
         if length <= 0.0:
             return True
         pull = d / length * (float(lam[-1]) / (h * h))
         weight = mass * abs(self.ctx.space.gravity[1])
-        return abs(pull.real) <= grip and pull.imag < weight
+        return holds(pull, grip, weight)
 
     def substeps_needed(self, dt: float) -> int:
         """Enough substeps that no point moves more than MAX_SPACINGS_PER_SUBSTEP spacings in one:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pymunk
 
 
@@ -39,6 +40,20 @@ def point_inverse_mass(body: pymunk.Body, point, n) -> float:
         rn = rx * float(n[1]) - ry * float(n[0])
         w += rn * rn / moment
     return w
+
+
+def inverse_moment(body: pymunk.Body) -> float:
+    """1 / I, or 0 for a body that does not turn (infinite or no moment)."""
+    moment = body.moment
+    return 1.0 / moment if math.isfinite(moment) and moment > 0 else 0.0
+
+
+def bodies_inverse_mass(inv_m: np.ndarray, inv_i: np.ndarray, gl: np.ndarray, ga: np.ndarray) -> float:
+    """Effective inverse mass of several bodies along one constraint, Σ |gl|²/m + ga²/I, where
+    body k's share of the constraint's gradient is ``gl[k]`` (linear, complex x + iy, summed over
+    its points) and ``ga[k]`` (angular: r × g summed over its points). For one point and a unit
+    direction n this is point_inverse_mass's 1/m + (r × n)²/I."""
+    return float(np.sum(inv_m * np.abs(gl) ** 2 + inv_i * ga ** 2))
 
 
 def apply_correction(body: pymunk.Body, point, p_impulse, v_impulse, h: float) -> None:
