@@ -33,6 +33,13 @@ class Anchor:
 
     body: pymunk.Body
     local: tuple[float, float]
+    # where a point on a static body is: the level's static body never moves, so pymunk is
+    # asked once (the straight rope asks for its fixed points several times a substep)
+    _fixed: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.body.body_type == pymunk.Body.STATIC:
+            self._fixed = self._ask_pymunk()
 
     @staticmethod
     def at(body: pymunk.Body, world_point) -> "Anchor":
@@ -40,6 +47,11 @@ class Anchor:
         return Anchor(body, (p.x, p.y))
 
     def world(self) -> np.ndarray:
+        if self._fixed is not None:
+            return self._fixed.copy()
+        return self._ask_pymunk()
+
+    def _ask_pymunk(self) -> np.ndarray:
         p = self.body.local_to_world(self.local)
         return np.array((p.x, p.y))
 
