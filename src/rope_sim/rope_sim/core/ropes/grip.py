@@ -7,7 +7,10 @@ says how much the feet hold now (RopeContext.grip, N; 0 when not standing still 
 """
 from __future__ import annotations
 
+from ..jit import kernel
 
+
+@kernel  # (the straight rope's grounded projection kernel calls it)
 def holds_sideways(pull_x: float, grip: float) -> bool:
     """Whether the feet take a sideways pull ``pull_x``: at most ``grip``, in the same units (N,
     or N·s² when both are a projection's multiplier times h²)."""

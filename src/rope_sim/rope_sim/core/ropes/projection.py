@@ -1,11 +1,11 @@
 """The straight rope's projections: functions of points (complex x + iy) and scalars.
 
 The moving segment (last fixed point -> avatar) is one one-sided segment of the chain solver;
-these are its special cases in plain Python (two points do not pay for numpy's call overhead),
-plus the whole polyline as one constraint when fixed points ride on moving bodies. Each runs the
-same passes and stopping rules as chain_solver's project / project_closest (a test compares the
-plain-Python and the numpy results). ``lam`` is the multiplier array, updated in place as the
-chain solver's is.
+these are its special cases as scalar kernels (jit.py: compiled, or plain Python with
+ROPE_SIM_JIT=0; two points do not pay for numpy's call overhead), plus the whole polyline as one
+constraint when fixed points ride on moving bodies. Each runs the same passes and stopping rules
+as chain_solver's project / project_closest (a test compares them with the numpy results).
+``lam`` is the multiplier array, updated in place as the chain solver's is.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import chain_solver
+from ..jit import kernel
 from .coupling import bodies_inverse_mass
 from .grip import holds_sideways
 
@@ -23,6 +23,7 @@ from .grip import holds_sideways
 SHAKE_MIN_COS = 0.999
 
 
+@kernel
 def closest_pinned(q: complex, a: complex, w1: float, rest: float, alpha_t: float, lam: float,
                    iterations: int, tol: float) -> tuple[complex, bool, int, float]:
     """``chain_solver.project_closest`` for one one-sided segment from a fixed point ``q``.
@@ -43,18 +44,22 @@ def closest_pinned(q: complex, a: complex, w1: float, rest: float, alpha_t: floa
     return a, active, iterations, lam
 
 
+@kernel
 def project_pinned(q: complex, a: complex, a_start: complex | None, w1: float, rest: float,
-                   alpha_t: float, lam: float, iterations: int, tol: float) -> tuple[complex, bool, int, float]:
+                   alpha_t: float, lam: float, iterations: int, tol: float, shake_passes: int,
+                   shake_stall: float) -> tuple[complex, bool, int, float]:
     """``chain_solver.project`` (SHAKE, then the closest point) for one one-sided segment from a
     static point ``q`` to the avatar at ``a`` (inverse mass ``w1``), which started the substep at
-    ``a_start`` (None: unknown). Returns (avatar position, active, passes, multiplier).
+    ``a_start`` (None: unknown). ``shake_passes``, ``shake_stall``: chain_solver's SHAKE_PASSES
+    and SHAKE_STALL (arguments, as a compiled kernel would keep a cached copy of another module's
+    constants). Returns (avatar position, active, passes, multiplier).
     """
     if a_start is None:
         return closest_pinned(q, a, w1, rest, alpha_t, lam, iterations, tol)
     lam0, a0 = lam, a
     d0 = a_start - q
     n0 = d0 / max(abs(d0), 1e-12)
-    shake = min(iterations, chain_solver.SHAKE_PASSES)
+    shake = min(iterations, shake_passes)
     last = math.inf
     for passes in range(shake + 1):
         d = a - q
@@ -65,7 +70,7 @@ def project_pinned(q: complex, a: complex, a_start: complex | None, w1: float, r
         worst = abs(r)
         if worst < tol:
             return a, True, passes, lam
-        if passes == shake or worst > chain_solver.SHAKE_STALL * last:
+        if passes == shake or worst > shake_stall * last:
             break
         last = worst
         c = (d / length * n0.conjugate()).real
@@ -88,39 +93,46 @@ def project_grounded(z, w, rest: float, alpha_t: float, lam, iterations: int, to
     The avatar may move only vertically, the other end takes the rest, and the result holds if
     the sideways pull stays within the feet's grip (grip.py): ``grip_h2`` = grip · h² (N·s², the
     multiplier's units). Returns (z, active, passes), or None when the grip does not hold or
-    there is nothing to move: the usual projection then slides it. Scalar Newton on the one
-    multiplier (closest point).
+    there is nothing to move: the usual projection then slides it.
     """
     if grip_h2 <= 0.0:
         return None
-    q, a = complex(z[0]), complex(z[1])
-    w0, w1 = float(w[0]), float(w[1])
-    total = float(lam[0])
+    held, q, a, total, passes = grounded_kernel(complex(z[0]), complex(z[1]), float(w[0]), float(w[1]), rest,
+                                                alpha_t, float(lam[0]), iterations, tol, grip_h2)
+    if not held:
+        return None
+    lam[0] = total
+    return np.array((q, a)), np.ones(1, dtype=bool), passes
+
+
+@kernel
+def grounded_kernel(q: complex, a: complex, w0: float, w1: float, rest: float, alpha_t: float, total: float,
+                    iterations: int, tol: float, grip_h2: float) -> tuple[bool, complex, complex, float, int]:
+    """project_grounded's scalar Newton on the one multiplier (closest point): (held, fixed end,
+    avatar, multiplier, passes); held is False when there is nothing to hold or the grip fails."""
     n = 0j
+    passes = 0
     for passes in range(iterations + 1):
         d = a - q
         length = abs(d)
         if length < 1e-12:
-            return None
+            return False, q, a, total, passes
         n = d / length
         r = length - rest - alpha_t * total
         if r <= 0.0 and total <= 0.0:  # slack: nothing to hold
-            return None
+            return False, q, a, total, passes
         if abs(r) < tol:
             break
         if passes == iterations:  # not converged: the feet's hold is not a solution here
-            return None
+            return False, q, a, total, passes
         k = w0 + w1 * n.imag * n.imag + alpha_t
         if k <= 1e-12 * (w0 + w1):  # a static end and a level rope: the feet cannot take it up
-            return None
+            return False, q, a, total, passes
         new = max(total + r / k, 0.0)
         dl, total = new - total, new
         q += w0 * n * dl
         a -= 1j * w1 * n.imag * dl
-    if not holds_sideways(total * n.real, grip_h2):
-        return None
-    lam[0] = total
-    return np.array((q, a)), np.ones(1, dtype=bool), passes
+    return holds_sideways(total * n.real, grip_h2), q, a, total, passes
 
 
 # --- the whole polyline as one constraint (fixed points on moving bodies) ---------------------

@@ -326,7 +326,8 @@ class StraightRope(Rope):
         else:
             start = None if self._start is None else complex(self._start[0], self._start[1])
             an, active, self.passes, lam[0] = project_pinned(q, a, start, w1, rest, alpha_t, float(lam[0]),
-                                                             iterations, tol)
+                                                             iterations, tol, chain_solver.SHAKE_PASSES,
+                                                             chain_solver.SHAKE_STALL)
         v1 += (an - a) / h
         if damp and self._damping > 0.0 and active:  # a slack rope neither pushes nor damps
             d = an - q

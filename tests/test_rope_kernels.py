@@ -1,0 +1,109 @@
+"""The straight rope's scalar projection kernels (core/ropes/projection.py) against the same source
+run as plain Python (jit.python_version): what ROPE_SIM_JIT=0 runs. With the JIT off both sides
+are the same function and the comparison holds trivially."""
+from __future__ import annotations
+
+import cmath
+import math
+
+import numpy as np
+import pytest
+
+from rope_sim import scenes
+from rope_sim.core import jit
+from rope_sim.core.ropes import chain_solver, grip, projection, straight
+from rope_sim.core.world import World
+
+TOL_M = 1e-9  # m
+
+
+def _cases(seed: int, count: int):
+    """Random one-segment problems around a 6 m rope: slack, taut, stretched, turned a little or a lot."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        rest = float(rng.uniform(0.5, 8.0))
+        q = complex(*rng.uniform(-5.0, 5.0, 2))
+        ang = float(rng.uniform(-math.pi, math.pi))
+        a = q + rest * float(rng.uniform(0.9, 1.1)) * cmath.exp(1j * ang)
+        start = q + (a - q) * cmath.exp(1j * float(rng.choice([0.0, 1e-3, 0.03, 0.5])))
+        w1 = 1.0 / float(rng.uniform(0.5, 50.0))
+        alpha = rest / float(rng.choice([1e3, 1e5, 1e8])) / (1 / 120) ** 2
+        yield q, a, start, w1, rest, alpha
+
+
+def _close(x: complex, y: complex) -> bool:
+    return abs(x - y) < TOL_M
+
+
+def test_project_pinned_kernel_matches_python():
+    py = jit.python_version(projection.project_pinned)
+    seen = {"taut": 0, "slack": 0}
+    for q, a, start, w1, rest, alpha in _cases(1, 400):
+        for s in (start, None):
+            args = (q, a, s, w1, rest, alpha, 0.0, 10, 1e-7 * rest, chain_solver.SHAKE_PASSES,
+                    chain_solver.SHAKE_STALL)
+            ka, kact, kpasses, klam = projection.project_pinned(*args)
+            pa, pact, ppasses, plam = py(*args)
+            assert _close(ka, pa) and kact == pact and kpasses == ppasses
+            assert klam == pytest.approx(plam, rel=1e-9, abs=1e-15)
+            seen["taut" if pact else "slack"] += 1
+    assert seen["taut"] > 100 and seen["slack"] > 100
+
+
+def test_grounded_kernel_matches_python():
+    py = jit.python_version(projection.grounded_kernel)
+    held = 0
+    for q, a, _, w1, rest, alpha in _cases(2, 400):
+        for w0, grip_h2 in ((0.0, 1.0), (0.5, 1.0), (0.5, 1e-3)):
+            args = (q, a, w0, w1, rest, alpha, 0.0, 10, 1e-7 * rest, grip_h2)
+            k, p = projection.grounded_kernel(*args), py(*args)
+            assert k[0] == p[0] and k[4] == p[4]
+            assert _close(k[1], p[1]) and _close(k[2], p[2])
+            assert k[3] == pytest.approx(p[3], rel=1e-9, abs=1e-15)
+            held += bool(p[0])
+    assert 100 < held < 1100  # the grip held some and failed others
+
+
+def _standing_reel_world() -> World:
+    world = World(scenes.open_box(), {"rope.type": "straight", "rope.damping": 20.0}, (20.0, 1.0))
+    world.step(30)  # land
+    assert world.attach((23.0, 25.0)).ok
+    return world
+
+
+@pytest.mark.parametrize("scene", ["peg swing", "standing, reeled in and out"])
+def test_the_rope_moves_the_same_with_the_kernels_and_in_plain_python(scene, monkeypatch):
+    calls = []
+
+    def counted(fn):
+        def call(*args):
+            calls.append(fn)
+            return fn(*args)
+        return call
+
+    def run(python: bool) -> np.ndarray:
+        if python:  # every kernel the straight rope calls, and the kernels they call, as Python
+            monkeypatch.setattr(projection, "closest_pinned", jit.python_version(projection.closest_pinned))
+            monkeypatch.setattr(projection, "grounded_kernel", counted(jit.python_version(projection.grounded_kernel)))
+            monkeypatch.setattr(projection, "holds_sideways", jit.python_version(grip.holds_sideways))
+            monkeypatch.setattr(straight, "project_pinned", counted(jit.python_version(projection.project_pinned)))
+        if scene == "peg swing":
+            world, inputs = scenes.peg_pendulum("straight", params={"rope.damping": 5.0}), [(0, 0)] * 400
+        else:
+            world = _standing_reel_world()
+            inputs = [(1, 0)] * 30 + [(0, -1)] * 120 + [(0, 0)] * 60 + [(0, 1)] * 60 + [(-1, 0)] * 60
+        out = []
+        for move in inputs:
+            world.set_input(*move)
+            world.step()
+            b = world.avatar.body
+            out.append((b.position.x, b.position.y, world.rope.tension, world.rope.passes))
+        monkeypatch.undo()
+        return np.array(out)
+
+    kernels, python = run(False), run(True)
+    assert len(calls) > len(python)  # the plain-Python side did run
+    assert np.abs(kernels[:, :2] - python[:, :2]).max() < TOL_M
+    assert np.abs(kernels[:, 2] - python[:, 2]).max() < 1e-6 * max(1.0, np.abs(python[:, 2]).max())
+    assert (kernels[:, 3] == python[:, 3]).all()
+    assert np.ptp(python[:, 1]) > 0.5 and python[:, 2].max() > 10.0  # it moved, on a taut rope
