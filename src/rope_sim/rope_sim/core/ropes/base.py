@@ -11,10 +11,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Mapping
+from typing import TYPE_CHECKING, Any, Callable, ClassVar, Mapping
 
 import numpy as np
 import pymunk
+
+if TYPE_CHECKING:  # (objects.py imports this module: the names are for readers and type checkers)
+    from ..corners import CornerIndex
+    from ..objects import LevelObjects
+    from .contact import BlockSet
 
 # Collision categories (pymunk ShapeFilter bits).
 CAT_LEVEL = 0b0001
@@ -72,7 +77,7 @@ class RopeOptions:
     # chain: after a run of hard projections Gauss-Newton hands over to full Newton sooner
     # (False: always chain_solver.GAUSS_NEWTON_PASSES)
     adaptive_share: bool = True
-    # straight: the projection from a static point in plain Python (False: the numpy solver's)
+    # straight: the projection from a static point as scalar kernels (False: the numpy solver's)
     pinned_fast_path: bool = True
 
 
@@ -83,12 +88,12 @@ class RopeContext:
     space: pymunk.Space
     avatar: pymunk.Body
     params: Callable[[], Mapping[str, Any]]  # the current parameter values
-    corners: Any = None  # CornerIndex of the level (straight rope), see corners.py
-    blocks: Any = None  # contact.BlockSet of the level's static blocks
+    corners: CornerIndex | None = None  # the level's corners (straight rope), see corners.py
+    blocks: BlockSet | None = None  # the level's static blocks (chain ropes' push-out)
     emit: Callable[..., None] = lambda kind, **data: None  # world event sink
     bounds: tuple[float, float, float, float] = (-1e9, -1e9, 1e9, 1e9)  # x0, y0, x1, y1
     grip: Callable[[], float] = lambda: 0.0  # N the avatar's feet hold sideways now (0: airborne)
-    objects: Any = None  # objects.LevelObjects of the level (the straight rope wraps its moving boxes)
+    objects: LevelObjects | None = None  # the level's objects (the straight rope wraps their moving boxes)
     options: RopeOptions = field(default_factory=RopeOptions)
 
 
