@@ -107,3 +107,18 @@ def test_the_rope_moves_the_same_with_the_kernels_and_in_plain_python(scene, mon
     assert np.abs(kernels[:, 2] - python[:, 2]).max() < 1e-6 * max(1.0, np.abs(python[:, 2]).max())
     assert (kernels[:, 3] == python[:, 3]).all()
     assert np.ptp(python[:, 1]) > 0.5 and python[:, 2].max() > 10.0  # it moved, on a taut rope
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="ROPE_SIM_JIT=0: nothing is compiled")
+def test_warm_up_compiles_what_the_rope_calls():
+    # After projection.warm_up the straight rope's calls find their specializations ready: a
+    # frame that compiled one would stall for seconds on a first start.
+    projection.warm_up()
+    kernels = (projection.project_pinned, projection.closest_pinned, projection.grounded_kernel, grip.holds_sideways)
+    before = [len(k.signatures) for k in kernels]
+    assert all(before)
+    world = _standing_reel_world()
+    for move in [(1, 0)] * 20 + [(0, -1)] * 60 + [(0, 0)] * 20:  # walk, reel in standing: every path
+        world.set_input(*move)
+        world.step()
+    assert [len(k.signatures) for k in kernels] == before

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import kernel
+from . import chain_solver
 from .coupling import bodies_inverse_mass
 from .grip import holds_sideways
 
@@ -133,6 +134,17 @@ def grounded_kernel(q: complex, a: complex, w0: float, w1: float, rest: float, a
         q += w0 * n * dl
         a -= 1j * w1 * n.imag * dl
     return holds_sideways(total * n.real, grip_h2), q, a, total, passes
+
+
+def warm_up() -> None:
+    """Compile, or load from numba's cache, the kernels above with the argument types of the
+    straight rope's calls (a different type would compile a second specialization on the first
+    frame instead)."""
+    for start in (0.5 - 0.5j, None):
+        project_pinned(0j, 0.6 - 0.5j, start, 0.2, 0.7, 1e-4, 0.0, 10, 1e-9, chain_solver.SHAKE_PASSES,
+                       chain_solver.SHAKE_STALL)
+    project_grounded((0j, 0.6 - 0.5j), (0.0, 0.2), 0.7, 1e-4, np.zeros(1), 10, 1e-9, 1.0)
+    holds_sideways(0.0, 1.0)
 
 
 # --- the whole polyline as one constraint (fixed points on moving bodies) ---------------------
