@@ -6,7 +6,7 @@
 
 Hashes, with repr() of floats, the state after every frame (every body of the space: position,
 velocity, angle, angular velocity; the rope's points, tension, rest length, passes, wraps; the
-pending events) of: the rope scenes (scenes.py), every scenario in scenarios/ (samples and
+pending events) and the rope's points and tension after every substep, of: the rope scenes (scenes.py), every scenario in scenarios/ (samples and
 events too), and every world-running test function of tests/test_objects.py,
 test_straight_rope.py, test_ropes.py and test_world.py (crates, platforms, levers, reeling, a
 grounded avatar pulled by the rope...), one case per parameter set. A test that fails is
@@ -54,6 +54,20 @@ def _frame(self):
 
 
 W.World._step_frame = _frame
+
+
+def _hook_substeps():
+    """Also every rope substep: the benchmarks drive ropes without World._step_frame."""
+    from rope_sim.core.ropes import ROPE_TYPES
+
+    for cls in set(ROPE_TYPES.values()):
+        def post(self, h, _orig=cls.post_substep):
+            _orig(self, h)
+            _feed(self.kind, h, self.points().tolist(), self.tension)
+        cls.post_substep = post
+
+
+_hook_substeps()
 
 
 def case(name, fn):
