@@ -14,6 +14,12 @@ Two sub-grids, sharing the default cell (mass ratio 100, EA 2e4 N, 60 Hz, 40 seg
 Axes a model does not have (stiffness of a rigid chain, segments and mass of the straight rope)
 are run once and marked n/a in the other cells.
 
+Energy is computed the same way for every engine, from positions alone, at the end of every
+frame (``FrameEnergy``: velocities by the central difference of the positions one substep before
+and after, as ``energy.position_energy``), so no engine's position/velocity staggering counts as
+growth. Our ropes run the World's rope and space loop without its per-frame glue
+(``CoreSim(bare=True)``, as the accuracy part), which is the same motion for these scenes.
+
 Marks:
 - exploded: non-finite state, a rope/avatar fault event, a body leaving the level, a speed
   above 1000 m/s, or the energy growing by more than half the swing's energy;
@@ -32,6 +38,7 @@ import numpy as np
 from .. import scenes
 from . import baselines as B
 from . import report as R
+from .energy import position_energy
 
 LENGTH, MASS, THETA, SECONDS, QUICK_SECONDS = 10.0, 5.0, 60.0, 5.0, 2.0
 RATIOS = (1, 10, 100, 1000)
@@ -41,6 +48,7 @@ SEGS = (5, 20, 40, 200)
 DEFAULT = {"ratio": 100, "stiffness": 2e4, "rate": 60, "segments": 40}
 LONG_FRAMES = 100_000  # the default cell of our spring rope (the default model)
 LONG_FRAMES_OTHERS = 20_000  # the other engines' default cells
+GROWTH_LIMIT = 0.02  # energy growth (of the swing's energy) beyond which a cell is inaccurate
 
 ENGINES = ("spring", "rigid", "straight", "explicit", "pymunk-pin", "pymunk-spring", "box2d", "box2d-soft")
 ELASTIC = {"spring", "straight", "explicit", "pymunk-spring", "box2d-soft"}
@@ -85,7 +93,7 @@ def build(engine: str, cell: dict):
                   "physics.rate": cell["rate"], "rope.segment_length": LENGTH / n}
         if engine == "explicit":
             params["rope.spring_method"] = "explicit"
-        return B.CoreSim(scenes.pendulum(model, LENGTH, THETA, params))
+        return B.CoreSim(scenes.pendulum(model, LENGTH, THETA, params), bare=True)  # (substep hook)
     from ..core.params import core_defaults
 
     damping = core_defaults()["rope.damping"]
@@ -95,10 +103,15 @@ def build(engine: str, cell: dict):
                         bounds=bounds)
 
 
+def energy_growth(cell: dict, e0: float, emax: float) -> float:
+    """The largest energy gain as a fraction of the swing's energy."""
+    rope_mass = MASS / cell["ratio"]
+    return (emax - e0) / ((MASS + rope_mass / 2) * 9.81 * LENGTH * (1 - math.cos(math.radians(THETA))))
+
+
 def classify(engine: str, cell: dict, sim, run, e0: float, emax: float, stretch: float) -> tuple[str, str]:
     rope_mass = MASS / cell["ratio"]
-    scale = (MASS + rope_mass / 2) * 9.81 * LENGTH * (1 - math.cos(math.radians(THETA)))
-    growth = (emax - e0) / scale
+    growth = energy_growth(cell, e0, emax)
     if run.failed:
         return "exploded", f"{run.failed} at t={run.fail_t:.3g} s"
     if not math.isfinite(growth) or growth > 0.5:
@@ -107,35 +120,79 @@ def classify(engine: str, cell: dict, sim, run, e0: float, emax: float, stretch:
     if engine in ELASTIC:
         tpeak = 2 * MASS * 9.81 + rope_mass * 9.81
         allowed += 2 * tpeak / cell["stiffness"]
-    if growth > 0.02:
+    if growth > GROWTH_LIMIT:
         return "inaccurate", f"energy grew by {growth:.3g} x swing energy"
     if stretch > allowed:
         return "inaccurate", f"stretch {stretch:.3g} > {allowed:.3g}"
     return "stable", ""
 
 
+class FrameEnergy:
+    """Position-only energy at the end of every ``every``-th frame; ``emax`` the largest, ``e0`` the release's.
+
+    A sampled frame keeps its last two substeps' points (the frame's start counts as one), the
+    next frame's first substep completes the sample; frames stepped through the hook are left out
+    of the runner's timing. A sample across a change in the point count (a wrap) is skipped.
+    """
+
+    def __init__(self, sim, every: int = 1):
+        self.sim, self.every = sim, max(1, int(every))
+        z = sim.points()
+        self.e0 = position_energy(z, z, z, 1.0, 1.0, *sim.energy_model())  # at rest: no kinetic energy
+        self.emax = self.e0
+        self._last: list = []
+        self._held = None
+
+    def substep_hook(self, f: int):
+        sample = f % self.every == 0
+        if not sample and self._held is None:
+            return None
+        last = self._last
+        last.clear()
+
+        def hook(k, h):
+            pts = self.sim.points()
+            if k == 1 and self._held is not None:
+                self._finish(h, pts)
+            if sample:
+                last.append((h, pts))
+                if len(last) > 2:
+                    del last[0]
+
+        hook.after = self._hold if sample else (lambda: None)
+        return hook
+
+    def _hold(self) -> None:
+        (_, prev), (h1, cur) = self._last
+        self._held = (prev, cur, h1)
+
+    def _finish(self, h2: float, nxt) -> None:
+        prev, cur, h1 = self._held
+        self._held = None
+        if len(prev) == len(cur) == len(nxt):
+            e = position_energy(prev, cur, nxt, h1, h2, *self.sim.energy_model())
+            self.emax = max(self.emax, e) if math.isfinite(e) else math.inf
+
+
 def run_cell(engine: str, cell: dict, seconds: float, every: int = 1) -> dict:
     sim = build(engine, cell)
-    e0 = sim.energy()
-    state = {"emax": e0, "stretch": 0.0}
+    energy = FrameEnergy(sim, every)
+    state = {"stretch": 0.0}
 
     def probe(s, f):
         if f % every:
             return
-        e = s.energy()
-        if math.isfinite(e):
-            state["emax"] = max(state["emax"], e)
-        else:
-            state["emax"] = math.inf
         p = s.points()
         ln = float(np.sum(np.abs(np.diff(p))))
         state["stretch"] = max(state["stretch"], abs(ln / s.rest_length - 1.0))
 
+    probe.substep_hook = energy.substep_hook
     check_every = 1 if isinstance(sim, B.CoreSim) else 5
     run = R.timed_run(sim, seconds, probe, check_every=check_every)
-    mark, why = classify(engine, cell, sim, run, e0, state["emax"], state["stretch"])
+    mark, why = classify(engine, cell, sim, run, energy.e0, energy.emax, state["stretch"])
+    cost = run.cost if run.wall > 0.0 else math.nan  # (every frame sampled: none timed)
     return {"engine": engine, **cell, "seconds": seconds, "frames": run.frames, "mark": mark, "why": why,
-            "max_stretch": state["stretch"], "cost": run.cost}
+            "max_stretch": state["stretch"], "energy_growth": energy_growth(cell, energy.e0, energy.emax), "cost": cost}
 
 
 def run(out_dir, quick: bool = False, quiet: bool = False, long_frames: int | None = None) -> dict:
