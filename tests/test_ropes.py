@@ -426,6 +426,48 @@ def test_a_fast_fine_chain_takes_more_substeps_and_stays_stable():
     assert most > world.params["physics.substeps"]
 
 
+def test_a_stalled_projection_is_solved_again_from_the_other_gauss_newton_share():
+    # A substep recorded in the stress cell spring 1000:1, EA 2e4, 60 Hz, 40 segments: full Newton
+    # from the 12-pass Gauss-Newton iterate stalls (its line search finds no step) and left a
+    # segment 3.6 % long, 2.8 % of the swing's energy for that substep; from the 4-pass iterate it
+    # converges. Which substep hits such a state depends on rounding (the cell gained 2.9 % on
+    # one OpenBLAS kernel and 0.3 % on another).
+    from pathlib import Path
+
+    from rope_sim.bench import stability
+    from rope_sim.core.ropes import chain_solver
+
+    data = np.load(Path(__file__).parent / "data" / "stalled_projection.npz")
+    xp, w = data["xp"], data["w"]
+    world = stability.build("spring", {**stability.DEFAULT, "ratio": 1000}).world
+    rope = world.rope
+    h = world.dt / world.params["physics.substeps"]
+    assert np.array_equal(w, rope._weights())
+    alpha_t = rope.rest / rope._stiffness / (h * h)
+    iterations = world.params["physics.iterations"]
+    tol = 1e-6 * rope.spacing
+
+    def residual(z, lam):
+        return float(np.abs(np.abs(np.diff(z)) - rope.rest - alpha_t * lam).max())
+
+    lam = np.zeros_like(rope.rest)  # the stall itself, or this test tests nothing
+    z, _, passes = chain_solver.project_closest(xp, w, rope.rest, alpha_t, lam, iterations, tol)
+    assert passes == iterations and residual(z, lam) > 1e3 * tol
+    xn, lam = rope._project(xp, w, alpha_t, h, np.zeros_like(xp), 0.0)
+    assert rope._converged
+    assert residual(xn, lam) < tol
+
+
+def test_the_stress_cell_that_depended_on_the_machine_keeps_its_energy():
+    # The same cell over the grid's 5 s with the grid's own measure (energy from positions alone):
+    # stable with the margin, half the grid's threshold.
+    from rope_sim.bench import stability
+
+    r = stability.run_cell("spring", {**stability.DEFAULT, "ratio": 1000}, stability.SECONDS)
+    assert r["mark"] == "stable", r["why"]
+    assert r["energy_growth"] <= stability.GROWTH_LIMIT / 2
+
+
 def test_push_out_with_kept_candidate_blocks_matches_a_fresh_search():
     # BlockSet keeps the blocks near the points while the points stay in a box 1 m larger than
     # theirs; a rope wandering over a field of blocks must get exactly what a fresh search gives.

@@ -239,12 +239,24 @@ class ChainRope(Rope):
         first = True
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
             share = self._gn_passes if first else chain_solver.GAUSS_NEWTON_PASSES
+            x_in, lam_in = xn, lam.copy()
             xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol,
                                                               exact=exact, gn_passes=share)
             # (a projection that converged on its last pass used the whole budget too: it counts
             # as converged, or it would pause restore_swing)
             self._converged = self.passes < iterations or chain_solver.lengths_converged(
                 xn, self.rest, alpha_t, lam, tol)
+            if not self._converged and not exact:
+                # Full Newton can stall (no step passes its line search) from one Gauss-Newton
+                # share's iterate and converge from the other's; a stalled result leaves a segment
+                # stretched by millimetres, which is energy. Which substep stalls is down to
+                # rounding, so solve that substep once more from the other share.
+                other = HARD_GN_PASSES if share != HARD_GN_PASSES else chain_solver.GAUSS_NEWTON_PASSES
+                lam2 = lam_in.copy()
+                x2, _, p2 = chain_solver.project_closest(x_in, w, self.rest, alpha_t, lam2, iterations, tol,
+                                                         gn_passes=other)
+                if p2 < iterations or chain_solver.lengths_converged(x2, self.rest, alpha_t, lam2, tol):
+                    xn, lam[:], self.passes, share, self._converged = x2, lam2, p2, other, True
             if self.ctx.options.adaptive_share and first:  # (HARD_RUN)
                 # Only the first round, and any projection that did not converge (the settling
                 # one too) starts the count again: full Newton from the short share's iterate can
