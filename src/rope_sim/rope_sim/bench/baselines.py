@@ -48,8 +48,6 @@ class CoreSim:
     Faults are then checked in ``check()``, outside the timed step, as World.step would.
     """
 
-    engine = "rope_sim"
-
     def __init__(self, world, pinned_end: bool = False, bare: bool = False):
         self.world = world
         self.dt = world.dt
@@ -136,10 +134,6 @@ class CoreSim:
     def rest_length(self) -> float:
         return self.world.rope.rest_length
 
-    @property
-    def tension(self) -> float:
-        return self.world.rope.tension
-
 
 # --------------------------------------------------------------------------------------------
 def chain_geometry(anchor: complex, end: complex, segments: int):
@@ -156,8 +150,6 @@ def _out_of(bounds, z: np.ndarray) -> bool:
 
 class _ChainSim:
     """Shared bookkeeping of the chain baselines (node 0 is the fixed anchor)."""
-
-    engine = "baseline"
 
     def __init__(self, z0, rest, node_mass, end_mass, stiffness, damping, rate, substeps,
                  iterations, gravity, end_fixed, bounds, v0=None):
@@ -222,7 +214,6 @@ class PymunkChain(_ChainSim):
                  bounds=(-1e9, -1e9, 1e9, 1e9), v0=None):
         super().__init__(z0, rest, node_mass, end_mass, stiffness, damping, rate, substeps,
                          iterations, gravity, end_fixed, bounds, v0)
-        self.engine = f"pymunk-{joint}"
         self.elastic = joint == "spring"
         s = pymunk.Space()
         s.gravity = (0.0, -self.g)
@@ -279,7 +270,6 @@ class Box2DChain(_ChainSim):
                          iterations, gravity, end_fixed, bounds, v0)
         from Box2D import b2MassData, b2World
 
-        self.engine = "box2d-soft" if soft else "box2d"
         self.elastic = soft
         self.position_iterations = int(position_iterations)
         w = b2World(gravity=(0.0, -self.g), doSleep=False)
@@ -338,7 +328,6 @@ def _cross(a: complex, b: complex) -> float:
 class SeedStraight:
     """The seed's straight rope: one explicit spring to the avatar, per-frame wrap and unwrap."""
 
-    engine = "seed-straight"
     PIVOT_EPS = 1e-3
 
     def __init__(self, level, anchor, start, length, avatar_mass=5.0, stiffness=1e8, damping=0.0,

@@ -122,10 +122,6 @@ def timed_run(sim, seconds: float, probe: Callable | None = None, chunk_frames: 
     return Run(f + 1, best / dt, total, failed, fail_t)
 
 
-def min_of_k(fn: Callable[[], float], k: int = 3) -> float:
-    return min(fn() for _ in range(k))
-
-
 # --------------------------------------------------------------------------------------------
 # Pareto fronts and comparisons
 def pareto(costs: Sequence[float], errors: Sequence[float]) -> list[int]:

@@ -272,13 +272,12 @@ def skips(quick: bool, tmp: str) -> tuple[list[dict], list[str]]:
         side_by_side({"grid": ws["grid"].step, "scan": ws["scan"].step}, frames, k), "grid")
     # rerun
     try:
-        import rerun as rr  # noqa: F401
+        import rerun as rr
 
         from ..adapters.rerun_log import RerunObserver
-    except Exception as e:  # noqa: BLE001 - the adapter belongs to another engineer
+    except Exception as e:  # noqa: BLE001 - a broken optional adapter skips its rows, not the benchmark
         notes.append(f"Rerun rows skipped: the adapter could not be imported ({type(e).__name__}: {e})")
         return rows, notes
-    import rerun as rr
 
     class EveryFrame(RerunObserver):
         """The adapter, plus the static blocks re-logged as ordinary data every frame."""

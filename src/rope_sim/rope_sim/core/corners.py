@@ -90,7 +90,3 @@ class CornerIndex:
         idx = idx[inside]
         self.candidates += len(idx)
         return idx
-
-    def query_points(self, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
-        """The corner points inside the box, (k, 2)."""
-        return self.points[self.query(x0, y0, x1, y1)]
