@@ -131,7 +131,7 @@ def write(tmp_path: Path, text: str | bytes, name: str = "map.tmx") -> Path:
 
 
 # ----------------------------------------------------------------------------------------------
-# the default level: the numbers docs/readme/levels.md promises
+# the default level: the numbers docs/levels.md promises
 
 
 @pytest.fixture(scope="module")
@@ -416,7 +416,7 @@ MALFORMED = {
     "absurd map": (tmx(map_attrs={"width": "1000000000", "height": "1000000000"}), "limit is 4096x4096"),
     "non-square tiles": (tmx(map_attrs={"tileheight": "8"}), "tiles must be square"),
     "zero tile size": (tmx(map_attrs={"tilewidth": "0", "tileheight": "0"}), "tile size must be positive"),
-    # Changed on purpose (issue 15): infinite maps load now; one whose layer is not in chunks is malformed.
+    # An infinite map's tile data must be in chunks.
     "infinite map without chunks": (tmx(map_attrs={"infinite": "1"}), "of an infinite map has data outside chunks"),
     "isometric map": (tmx(map_attrs={"orientation": "isometric"}), "orientation 'isometric'"),
     "hexagonal map": (tmx(map_attrs={"orientation": "hexagonal"}), "orientation 'hexagonal'"),
@@ -703,7 +703,7 @@ def test_corners_empty_level_has_shape_k_by_2():
 
 
 # ----------------------------------------------------------------------------------------------
-# Tiled's JSON format (.tmj/.json) and infinite maps (issue 15: both used to be refused)
+# Tiled's JSON format (.tmj/.json) and infinite maps
 
 import json  # noqa: E402
 import xml.etree.ElementTree as ET  # noqa: E402
@@ -1018,7 +1018,7 @@ def tiles_of(layer: dict) -> np.ndarray:
 
 
 def make_json_level(doc: dict, ppm: float, spawn_px: tuple, solid: dict | None = None) -> str:
-    """The steps a Tiled map needs to be a rope_sim level (docs/readme/levels.md), on a JSON map."""
+    """The steps a Tiled map needs to be a rope_sim level (docs/levels.md), on a JSON map."""
     doc = json.loads(json.dumps(doc))
     doc.setdefault("properties", []).append({"name": "pixels_per_meter", "type": "float", "value": ppm})
     for layer in doc["layers"]:

@@ -1,7 +1,7 @@
 """Benchmarks of the rope models: ``python -m rope_sim.bench {accuracy,stability,scaling,speed,all} [--quick]``.
 
 Writes CSV, PNG plots and a Markdown summary into ``bench/results/`` at the repository root, or
-``artifacts/bench-quick/`` for ``--quick`` (docs/readme/bench.md describes each benchmark and its
+``artifacts/bench-quick/`` for ``--quick`` (docs/bench.md describes each benchmark and its
 references).
 """
 from __future__ import annotations

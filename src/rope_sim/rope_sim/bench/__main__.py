@@ -1,4 +1,4 @@
-"""Command line of the benchmarks (see the package docstring and docs/readme/bench.md)."""
+"""Command line of the benchmarks (see the package docstring and docs/bench.md)."""
 from __future__ import annotations
 
 import argparse

@@ -1,10 +1,10 @@
 """The parameter table: the single source of truth for every tunable.
 
 Each row names a parameter exactly as users see it: as a ROS parameter (on the
-node in ``node``), as a scenario ``params`` key, and as a row of the README
-table. The ROS adapters declare their parameters from this table, the scenario
-loader validates against it, and ``python -m rope_sim.tools.params_table``
-renders the README table from it.
+node in ``node``), as a scenario ``params`` key, and as a row of the table in
+docs/parameters.md. The ROS adapters declare their parameters from this table,
+the scenario loader validates against it, and ``python -m rope_sim.tools.build_docs``
+renders docs/parameters.md from it (a test fails when the page is stale).
 
 ``applies`` says when a change takes effect:
   - ``live``: on the next step, including on the rope that exists now;
@@ -50,7 +50,7 @@ class ParamSpec:
     default: Any
     unit: str
     description: str
-    applies: str = "live"  # live | next_rope | reset
+    applies: str = "live"  # live | next_rope | reset | start
     node: str = "world"  # world | rope: the ROS node that owns it
     scope: str = "core"  # core | ros
     min: float | None = None
@@ -218,7 +218,7 @@ def validate_updates(current: Mapping[str, Any], updates: Mapping[str, Any]) -> 
 
 
 def markdown_table(scope: str | None = None) -> str:
-    """The README table of parameters."""
+    """The Markdown table of parameters (docs/parameters.md, by tools/build_docs.py)."""
     rows = ["| name | node | type | unit | default | range | applies | description |",
             "|---|---|---|---|---|---|---|---|"]
     for p in PARAMS:

@@ -1,8 +1,8 @@
 """Generate levels/default.tmx (and its tile image levels/black_tile.png).
 
 The default level recreates the prototype's one-screen scene: 1600 px wide, 16 px black tiles,
-50 px per metre. The layout below is the single source of the map; docs/readme/levels.md lists
-the same features in metres and tests/test_level.py checks the committed file matches it.
+50 px per metre. The layout below is the single source of the map; docs/levels.md lists the
+same features in metres and tests/test_level.py checks the committed file matches it.
 
     python -m rope_sim.tools.make_default_level            # rewrite levels/default.tmx
     python -m rope_sim.tools.make_default_level --check    # exit 1 if the file is out of date
@@ -134,6 +134,7 @@ def generator_main(argv, doc: str, name: str, render, module: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     return generator_main(argv, __doc__, "default.tmx", render_tmx, "rope_sim.tools.make_default_level")
+
 
 if __name__ == "__main__":
     sys.exit(main())

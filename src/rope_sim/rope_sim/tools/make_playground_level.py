@@ -1,4 +1,4 @@
-"""Generate levels/playground.tmx: one screen with every level-object type (docs/readme/objects.md).
+"""Generate levels/playground.tmx: one screen with every level-object type (docs/objects.md).
 
 Same frame as the default level (1600 x 896 px, 16 px tiles, 50 px per metre, spawn on the floor):
 a platform gliding under the ceiling to hook, a light crate on the floor to reel in, a heavy crate
@@ -81,6 +81,7 @@ def render_tmx() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     return generator_main(argv, __doc__, "playground.tmx", render_tmx, "rope_sim.tools.make_playground_level")
+
 
 if __name__ == "__main__":
     sys.exit(main())
