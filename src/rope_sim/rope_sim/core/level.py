@@ -203,7 +203,7 @@ def _grid_lines(n: int, tile_size: float, ppm: float) -> list:
 
 
 def build_level(path: str, solid: np.ndarray, tile_size: float, ppm: float, spawn: tuple,
-           objects: tuple) -> Level:
+                objects: tuple) -> Level:
     """Assemble a Level (shared by Level.from_grid and the Tiled reader); checks the spawn."""
     rows, cols = solid.shape
     solid = np.ascontiguousarray(solid, dtype=bool)

@@ -32,9 +32,8 @@ from .level import Block, Level
 from .object_types import OBJECT_TYPES, ObjectSpec, parse_objects
 from .ropes.base import CAT_OBJECT
 
-# A lever's pin and angle limit correct half their error every 1/60 s. pymunk's default, a
-# tenth, let a falling 4 m plank's pin wander 6 mm at 2 substeps (now 1.2 mm), and under a
-# hanging avatar's 90 N·m the pin sagged 23 mm and the limit gave 1.35° (now 4 mm and 0.24°).
+# A lever's pin and angle limit correct half their error every 1/60 s: pymunk's default (a tenth)
+# lets a hanging avatar visibly pull the pin off its post (docs/objects.md, known limits).
 PIN_ERROR_BIAS = (1.0 - 0.5) ** 60
 
 __all__ = ["OBJECT_TYPES", "ObjectSpec", "LevelObjects", "parse_objects", "build_objects"]

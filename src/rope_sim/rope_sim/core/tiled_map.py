@@ -259,7 +259,7 @@ def _place(path: str, where: str, obj, props: dict, layer: _Layer, frame: _Frame
                                f"objects may be rotated")
     top = y - h if shape == "tile" else y  # tile objects are anchored at their bottom-left corner
     cx, cy = frame.world(x + w / 2, top + h / 2)
-    m_per_px = 1.0 / frame.ppm  # as the hand-written decoder computed it, so sizes stay bit for bit
+    m_per_px = 1.0 / frame.ppm  # w * (1/ppm), not w / ppm: sizes stay bit for bit what older recordings saw
     return LevelObject(name, otype, cx, cy, w * m_per_px, h * m_per_px, props, (), shape)
 
 
