@@ -151,16 +151,71 @@ def test_parameters_page_is_built_from_the_table():
     assert P.markdown_table() in (REPO / "docs" / "parameters.md").read_text()
 
 
-def test_stale_parameters_page_is_reported(tmp_path, monkeypatch):
+def _pages_in(tmp_path, monkeypatch):
+    """build_docs pointed at copies of its two pages in tmp_path; returns the module and the copies."""
     from rope_sim.tools import build_docs
 
-    page = tmp_path / "parameters.md"
-    monkeypatch.setattr(build_docs, "PAGE", page)
+    params_page, objects_page = tmp_path / "parameters.md", tmp_path / "objects.md"
+    params_page.write_text(build_docs.PAGE.read_text())
+    objects_page.write_text(build_docs.OBJECTS_PAGE.read_text())
+    monkeypatch.setattr(build_docs, "PAGE", params_page)
+    monkeypatch.setattr(build_docs, "OBJECTS_PAGE", objects_page)
     monkeypatch.setattr(build_docs, "ROOT", tmp_path)
+    return build_docs, params_page, objects_page
+
+
+def test_stale_parameters_page_is_reported(tmp_path, monkeypatch):
+    build_docs, page, _ = _pages_in(tmp_path, monkeypatch)
     page.write_text(build_docs.build().replace("| `gravity` |", "| `gravitas` |"))
     assert build_docs.main(["--check"]) == 1
     assert build_docs.main([]) == 0
     assert build_docs.main(["--check"]) == 0
+    assert page.read_text() == build_docs.build()
+
+
+def test_objects_page_tables_are_built_from_the_type_table():
+    """Every object type and every property of it, with unit, default and range, is a row of the page."""
+    from rope_sim.core.object_types import TYPES
+    from rope_sim.tools import build_docs
+
+    text = (REPO / "docs" / "objects.md").read_text()
+    assert build_docs.build_objects(text) == text
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    for name, t in TYPES.items():
+        assert f"| `{name}` | {t.what} | {t.shape} |" in rows
+        for key, p in t.props.items():
+            row = next(r for r in rows if r.startswith(f"| `{name}` | `{key}` |"))
+            cells = [c.strip() for c in row.strip("|").split("|")]
+            assert cells[2] == (p.unit or "—") and float(cells[3]) == p.default, row
+            assert cells[4] == build_docs._range(p) and cells[5] == p.doc, row
+    assert build_docs._range(TYPES["crate"].props["mass"]) == "(0, 1e6]"  # lo excluded, hi included
+    assert build_docs._range(TYPES["conveyor"].props["friction"]) == "[0, 10]"
+    assert build_docs._range(TYPES["lever"].props["pivot_x"]) == "any"
+
+
+def test_stale_objects_page_is_reported(tmp_path, monkeypatch):
+    from rope_sim.core.object_types import TYPES, Prop
+
+    build_docs, _, page = _pages_in(tmp_path, monkeypatch)
+    fresh = page.read_text()
+    page.write_text(fresh.replace("| `crate` | `mass` | kg | 2 |", "| `crate` | `mass` | kg | 5 |"))
+    assert build_docs.main(["--check"]) == 1
+    assert build_docs.main([]) == 0
+    assert page.read_text() == fresh  # the hand-written rest of the page is kept as it was
+    # A property added to the table makes the page stale until it is rebuilt.
+    monkeypatch.setitem(TYPES["crate"].props, "bounce", Prop(0.0, "", 0.0, 1.0, doc="restitution"))
+    assert build_docs.main(["--check"]) == 1
+    assert build_docs.main([]) == 0
+    assert "| `crate` | `bounce` | — | 0 | [0, 1] | restitution |" in page.read_text()
+
+
+def test_objects_page_without_the_markers_is_an_error(tmp_path, monkeypatch, capsys):
+    build_docs, _, page = _pages_in(tmp_path, monkeypatch)
+    page.write_text("# Level objects\n\nNo generated tables here.\n")
+    assert build_docs.main(["--check"]) == 1
+    assert build_docs.main([]) == 1
+    assert "markers are missing" in capsys.readouterr().err
+    assert page.read_text() == "# Level objects\n\nNo generated tables here.\n"  # nothing written
 
 
 def test_the_readme_picture_shows_the_level_the_avatar_and_the_rope():

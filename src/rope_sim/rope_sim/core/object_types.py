@@ -4,6 +4,7 @@ A Tiled object whose type (class) is a key of :data:`TYPES` becomes an :class:`O
 ``core/objects.py`` builds the pymunk bodies from the specs. An object with an empty type is
 decoration and ignored; any other type, a property the type does not know, a value outside its
 range, or a shape the type cannot take is a LevelError naming the file and the object.
+The same table renders the object-type tables of docs/objects.md (``tools/build_docs.py``).
 """
 from __future__ import annotations
 
@@ -25,13 +26,14 @@ OVERLAP_TOL = 1e-6  # m: a box may touch the solid, not overlap it
 
 @dataclass(frozen=True)
 class Prop:
-    """One numeric object property: default (None = required), unit and allowed range."""
+    """One numeric object property: default (None = required), unit, allowed range and meaning."""
 
     default: float | None
     unit: str = ""
     lo: float | None = None
     hi: float | None = None
     lo_open: bool = False  # the range excludes ``lo`` itself
+    doc: str = ""  # what it means, for docs/objects.md
 
 
 @dataclass(frozen=True)
@@ -167,27 +169,49 @@ class ObjectType:
     props: dict  # property name -> Prop
     make: Callable[[_Reader, float], ObjectSpec]
     solid_overlap_checked: bool  # dynamic boxes must not start inside the solid tiles
+    what: str = ""  # what it is, for docs/objects.md
+    shape: str = ""  # the Tiled shapes it takes, for docs/objects.md
 
 
 def _friction(default: float) -> Prop:
-    return Prop(default, "", 0.0, 10.0)
+    return Prop(default, "", 0.0, 10.0, doc="friction coefficient (a contact's is the product of both shapes')")
 
+
+def _mass(default: float, what: str) -> Prop:
+    return Prop(default, "kg", 0.0, MAX_MASS, lo_open=True, doc=f"mass of the {what}")
+
+
+_ANGLE = "counter-clockwise, 0 = as drawn; either one adds an angle limit"
+_PIVOT = "the pin in the plank's frame, from its centre (it must lie on the plank)"
+_RECT_PATH = "rectangle platforms: the far end of the path from where it is drawn"
+_POLY_SIZE = "polyline/polygon platforms: the box's size (a rectangle platform has its own)"
 
 #: The object types, their properties (unit, default, range) and builders: the one source of truth.
 TYPES: dict[str, ObjectType] = {
-    "crate": ObjectType({"mass": Prop(2.0, "kg", 0.0, MAX_MASS, lo_open=True), "friction": _friction(0.7)},
-                        _crate, True),
-    "platform": ObjectType({"speed": Prop(1.0, "m/s", 0.0, MAX_SPEED, lo_open=True),
-                            "dx": Prop(0.0, "m", -1e4, 1e4), "dy": Prop(0.0, "m", -1e4, 1e4),
-                            "width": Prop(PLATFORM_SIZE[0], "m", 0.0, 1e3, lo_open=True),
-                            "height": Prop(PLATFORM_SIZE[1], "m", 0.0, 1e3, lo_open=True),
-                            "friction": _friction(0.7)}, _platform, False),
-    "conveyor": ObjectType({"surface_speed": Prop(1.0, "m/s", -MAX_SPEED, MAX_SPEED), "friction": _friction(0.9)},
-                           _conveyor, False),
-    "lever": ObjectType({"mass": Prop(3.0, "kg", 0.0, MAX_MASS, lo_open=True), "friction": _friction(0.7),
-                         "pivot_x": Prop(0.0, "m"), "pivot_y": Prop(0.0, "m"),
-                         "min_angle": Prop(-180.0, "deg", -360.0, 360.0), "max_angle": Prop(180.0, "deg", -360.0, 360.0)},
-                        _lever, True),
+    "crate": ObjectType(
+        {"mass": _mass(2.0, "box"), "friction": _friction(0.7)},
+        _crate, True, what="dynamic box that can tip and rotate", shape="rectangle"),
+    "platform": ObjectType(
+        {"speed": Prop(1.0, "m/s", 0.0, MAX_SPEED, lo_open=True, doc="speed along the path"),
+         "dx": Prop(0.0, "m", -1e4, 1e4, doc=_RECT_PATH + ", + = right"),
+         "dy": Prop(0.0, "m", -1e4, 1e4, doc=_RECT_PATH + ", + = up"),
+         "width": Prop(PLATFORM_SIZE[0], "m", 0.0, 1e3, lo_open=True, doc=_POLY_SIZE),
+         "height": Prop(PLATFORM_SIZE[1], "m", 0.0, 1e3, lo_open=True, doc=_POLY_SIZE),
+         "friction": _friction(0.7)},
+        _platform, False,
+        what="kinematic box moving back and forth (ping-pong) along a path at constant speed; round and "
+             "round a polygon",
+        shape="rectangle + `dx`/`dy`, or a polyline/polygon path"),
+    "conveyor": ObjectType(
+        {"surface_speed": Prop(1.0, "m/s", -MAX_SPEED, MAX_SPEED, doc="+ = to the right on its top face"),
+         "friction": _friction(0.9)},
+        _conveyor, False, what="static box whose surface drags what rests on it", shape="rectangle"),
+    "lever": ObjectType(
+        {"mass": _mass(3.0, "plank"), "friction": _friction(0.7),
+         "pivot_x": Prop(0.0, "m", doc=_PIVOT), "pivot_y": Prop(0.0, "m", doc=_PIVOT),
+         "min_angle": Prop(-180.0, "deg", -360.0, 360.0, doc=_ANGLE),
+         "max_angle": Prop(180.0, "deg", -360.0, 360.0, doc=_ANGLE)},
+        _lever, True, what="dynamic plank on a pin", shape="rectangle"),
 }
 OBJECT_TYPES = tuple(TYPES)
 
