@@ -43,7 +43,6 @@ def _elastic(points, rest, stiffness: float) -> float:
     return 0.5 * float(np.sum(stiffness / rest[live] * s * s))
 
 
-
 class EnergySampler:
     """Energy at every ``every``-th frame's end (``energy``), and E(0) of the release at rest (``e0``).
 
