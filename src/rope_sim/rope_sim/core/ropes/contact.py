@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..jit import kernel
+
 
 CANDIDATE_MARGIN = 1.0  # m: the candidate blocks are found for the points' box grown by this
 
@@ -31,15 +33,12 @@ class BlockSet:
         return np.flatnonzero((self.x0 < hi_x) & (self.x1 > lo_x) & (self.y0 < hi_y) & (self.y1 > lo_y))
 
     def _candidates(self, count, radius, movable, lo_x, hi_x, lo_y, hi_y) -> tuple:
-        rad = np.asarray(radius, dtype=float)
+        rad = np.broadcast_to(np.asarray(radius, dtype=float), (count,))
         m = CANDIDATE_MARGIN
         big = float(rad.max())
         idx = self.near(lo_x - m - big, lo_y - m - big, hi_x + m + big, hi_y + m + big)
-        grown: tuple = (None,) * 5
-        if idx.size:
-            r = rad[:, None] if rad.ndim else rad
-            grown = (self.x0[idx] - r, self.y0[idx] - r, self.x1[idx] + r, self.y1[idx] + r, movable[:, None])
-        self._cand = (radius, movable, count, lo_x - m, hi_x + m, lo_y - m, hi_y + m) + grown
+        self._cand = (radius, movable, count, lo_x - m, hi_x + m, lo_y - m, hi_y + m,
+                      idx.astype(np.int64), np.ascontiguousarray(rad), np.ascontiguousarray(movable, dtype=bool))
         return self._cand
 
     def push_out(self, z: np.ndarray, radius, movable: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -58,24 +57,47 @@ class BlockSet:
         if (c is None or c[0] is not radius or c[1] is not movable or len(z) != c[2]
                 or not (c[3] <= lo_x and hi_x <= c[4] and c[5] <= lo_y and hi_y <= c[6])):
             c = self._candidates(len(z), radius, movable, lo_x, hi_x, lo_y, hi_y)
-        x0, y0, x1, y1, mov = c[7:]
-        if x0 is None:
+        idx, rad, mov = c[7:]
+        if idx.size == 0:
             return z, False
-        x = z.real[:, None]
-        y = z.imag[:, None]
-        inside = (x > x0) & (x < x1) & (y > y0) & (y < y1) & mov
-        if not inside.any():
-            return z, False
-        # Penetration depth towards each of the four faces; leave by the smallest.
-        depths = np.stack([x - x0, x1 - x, y - y0, y1 - y])  # (4, points, blocks)
-        depths = np.where(inside[None], depths, np.inf)
-        face = np.argmin(depths, axis=0)
-        d = np.min(depths, axis=0)
-        d = np.where(inside, d, 0.0)
-        dx = np.where(face == 0, -d, 0.0) + np.where(face == 1, d, 0.0)
-        dy = np.where(face == 2, -d, 0.0) + np.where(face == 3, d, 0.0)
-        # A point inside two (radius-expanded) blocks takes the larger push on each axis.
-        rows = np.arange(len(z))
-        mx = dx[rows, np.argmax(np.abs(dx), axis=1)]
-        my = dy[rows, np.argmax(np.abs(dy), axis=1)]
-        return z + (mx + 1j * my), True
+        zf = np.ascontiguousarray(z, dtype=np.complex128).view(np.float64)
+        out, touched = push_out_kernel(zf, rad, mov, self.x0, self.y0, self.x1, self.y1, idx)
+        return (out.view(np.complex128), True) if touched else (z, False)
+
+
+@kernel
+def push_out_kernel(z, rad, movable, x0, y0, x1, y1, idx):
+    """BlockSet.push_out's moves for the candidate blocks ``idx`` (z interleaved x, y pairs).
+
+    Each movable point inside a block (grown by the point's radius) leaves it by its nearest face
+    (the first of -x, +x, -y, +y on a tie); a point inside several takes, on each axis, the push
+    of largest size (the first block's on a tie). Returns (moved positions, whether any moved).
+    """
+    out = z.copy()
+    touched = False
+    for i in range(rad.shape[0]):
+        if not movable[i]:
+            continue
+        x, y, r = z[2 * i], z[2 * i + 1], rad[i]
+        mx, my = 0.0, 0.0
+        for j in idx:
+            bx0, by0, bx1, by1 = x0[j] - r, y0[j] - r, x1[j] + r, y1[j] + r
+            if not (x > bx0 and x < bx1 and y > by0 and y < by1):
+                continue
+            touched = True
+            face, d = 0, x - bx0
+            if bx1 - x < d:
+                face, d = 1, bx1 - x
+            if y - by0 < d:
+                face, d = 2, y - by0
+            if by1 - y < d:
+                face, d = 3, by1 - y
+            dx = -d if face == 0 else (d if face == 1 else 0.0)
+            dy = -d if face == 2 else (d if face == 3 else 0.0)
+            if abs(dx) > abs(mx):
+                mx = dx
+            if abs(dy) > abs(my):
+                my = dy
+        out[2 * i] = x + mx
+        out[2 * i + 1] = y + my
+    return out, touched

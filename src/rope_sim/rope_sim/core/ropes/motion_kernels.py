@@ -1,0 +1,91 @@
+"""Velocity-level chain kernels: implicit axial damping, the prototype's explicit spring forces,
+and the swing restoration (see the chain_solver functions of the same names for the reasons).
+
+Positions and velocities are interleaved (x, y) float64 arrays, as in chain_kernels.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..jit import kernel
+from .chain_kernels import directions, move_nodes
+from .linalg_kernels import spd_tridiag_solve
+
+
+@kernel
+def damp(v_in, z, w, b_h):
+    """Solve (J·W·Jᵀ + (h·B)⁻¹) μ = J·v and return the damped velocities."""
+    n = b_h.shape[0]
+    length, nx, ny = np.empty(n), np.empty(n), np.empty(n)
+    u, diag, dd, off, mu = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    directions(z, length, nx, ny)
+    for s in range(n):
+        u[s] = (v_in[2 * s + 2] - v_in[2 * s]) * nx[s] + (v_in[2 * s + 3] - v_in[2 * s + 1]) * ny[s]
+        diag[s] = w[s] + w[s + 1] + 1.0 / b_h[s]
+        if s < n - 1:
+            off[s] = -w[s + 1] * (nx[s] * nx[s + 1] + ny[s] * ny[s + 1])
+    dd[:] = diag
+    if n == 1:
+        mu[0] = u[0] / diag[0]
+    elif spd_tridiag_solve(dd, off, u, mu) != 0:
+        for s in range(n):
+            mu[s] = u[s] / diag[s]
+    v = v_in.copy()
+    move_nodes(v, w, nx, ny, mu)
+    return v
+
+
+@kernel
+def explicit_forces(z, v, rest, k, b):
+    """F_i = Σ_neighbours k (|d| − L)/|d| · d + b (v_j − v_i), d = r_j − r_i."""
+    n = rest.shape[0]
+    f = np.zeros(2 * (n + 1))
+    for s in range(n):
+        dx = z[2 * s + 2] - z[2 * s]
+        dy = z[2 * s + 3] - z[2 * s + 1]
+        length = max(math.hypot(dx, dy), 1e-12)
+        c = k[s] * (length - rest[s]) / length
+        fx = c * dx + b[s] * (v[2 * s + 2] - v[2 * s])
+        fy = c * dy + b[s] * (v[2 * s + 3] - v[2 * s + 1])
+        f[2 * s] += fx
+        f[2 * s + 1] += fy
+        f[2 * s + 2] -= fx
+        f[2 * s + 3] -= fy
+    return f
+
+
+@kernel
+def restore_swing(z, z_start, v_free, m, h):
+    """The turn about node 0 that gives SHAKE's discrete angular momentum. Returns (turned
+    positions, whether it turned): not when no turn of at most 0.1 rad does it."""
+    ax, ay = z[0], z[1]
+    want, a_re, a_im = 0.0, 0.0, 0.0
+    for i in range(m.shape[0]):
+        px = (z_start[2 * i] - ax) * m[i]  # r0 = conj(z_start − a)·m = (px, −py)
+        py = (z_start[2 * i + 1] - ay) * m[i]
+        want += px * v_free[2 * i + 1] - py * v_free[2 * i]
+        qx, qy = z[2 * i] - ax, z[2 * i + 1] - ay
+        a_re += px * qx + py * qy
+        a_im += px * qy - py * qx
+    size = math.hypot(a_re, a_im)
+    s = h * want / size if size > 0.0 else math.inf
+    if not abs(s) <= 1.0:
+        return z, False
+    alpha = math.atan2(a_im, a_re)
+    base = math.asin(s)
+    # of the two solutions α + φ = asin(s) or π − asin(s), the smaller turn
+    p1 = (base - alpha + math.pi) % (2 * math.pi) - math.pi
+    p2 = (math.pi - base - alpha + math.pi) % (2 * math.pi) - math.pi
+    phi = p2 if abs(p2) < abs(p1) else p1
+    if abs(phi) > 0.1:  # not a small correction: something else (a contact) moved the chain
+        return z, False
+    c, sn = math.cos(phi), math.sin(phi)
+    out = np.empty_like(z)
+    out[0], out[1] = ax, ay
+    for i in range(1, m.shape[0]):
+        qx, qy = z[2 * i] - ax, z[2 * i + 1] - ay
+        out[2 * i] = ax + (qx * c - qy * sn)
+        out[2 * i + 1] = ay + (qx * sn + qy * c)
+    return out, True
