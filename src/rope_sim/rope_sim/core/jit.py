@@ -19,14 +19,35 @@ F = TypeVar("F", bound=Callable)
 
 ENABLED = os.environ.get("ROPE_SIM_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
 
+KERNELS: list = []  # every kernel made so far (numba dispatchers, or the plain functions)
+
 
 def kernel(fn: F) -> F:
-    """Compile ``fn`` with numba (cached), or return it as it is when the JIT is off."""
+    """Compile ``fn`` with numba (cached), or return it as it is when the JIT is off.
+
+    numba compiles a kernel lazily, on its first call (or loads it from the cache then), once
+    per argument type signature: a rope model the scene does not use costs nothing.
+    """
     if not ENABLED:
+        KERNELS.append(fn)
         return fn
     import numba
 
-    return numba.njit(cache=True, nogil=True)(fn)
+    compiled = numba.njit(cache=True, nogil=True)(fn)
+    KERNELS.append(compiled)
+    return compiled
+
+
+def cache_stats() -> dict[str, tuple[int, int]]:
+    """Per kernel that has run: (signatures loaded from the on-disk cache, signatures compiled
+    because the cache had none). Empty with the JIT off."""
+    out = {}
+    for k in KERNELS:
+        stats = getattr(k, "stats", None)
+        if stats is not None and k.signatures:
+            out[f"{k.py_func.__module__}.{k.py_func.__name__}"] = (
+                sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))
+    return out
 
 
 def python_version(fn: Callable) -> Callable:

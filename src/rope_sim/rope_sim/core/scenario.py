@@ -15,6 +15,7 @@ from typing import Any, Iterable
 
 from .level import LevelError, load_level
 from .params import SPECS, ParamError, core_defaults, validate_updates
+from .ropes import warm_up
 from .world import World
 
 TOP_KEYS = {"description", "level", "duration", "params", "avatar_start", "rope_at_start", "inputs", "sample_rate"}
@@ -231,6 +232,10 @@ def run(scn: Scenario, observers: Iterable[Observer] = ()) -> dict:
     observers = list(observers)
     world = build_world(scn)
     params = dict(world.params)
+    # compile or load the kernels of every rope type the scenario can fire before the clock starts
+    kinds = {params["rope.type"]} | {e.set["rope.type"] for e in scn.inputs if e.set and "rope.type" in e.set}
+    for kind in sorted(kinds):
+        warm_up(kind)
     wall0 = time.perf_counter()
     for ob in observers:
         ob.on_start(world, scn)

@@ -19,11 +19,12 @@ _NO_BEND = 1e250  # 1/(geometric stiffness) of a segment without tension: no tra
 
 @kernel
 def directions(z, length, nx, ny):
-    """Segment lengths (hypot, as numpy's complex abs) and unit directions of positions ``z``."""
+    """Segment lengths and unit directions of positions ``z``. (sqrt(dx² + dy²), not math.hypot:
+    Python's hypot and the C library's differ in the last bit, the compiled and Python runs would too.)"""
     for s in range(length.shape[0]):
         dx = z[2 * s + 2] - z[2 * s]
         dy = z[2 * s + 3] - z[2 * s + 1]
-        ln = math.hypot(dx, dy)
+        ln = math.sqrt(dx * dx + dy * dy)
         length[s] = ln
         lm = max(ln, 1e-12)
         nx[s] = dx / lm
@@ -142,7 +143,7 @@ def max_hypot(g):
     """max |(g[2i], g[2i+1])|, NaN if any is NaN (as numpy's max of complex abs)."""
     m = 0.0
     for i in range(g.shape[0] // 2):
-        a = math.hypot(g[2 * i], g[2 * i + 1])
+        a = math.sqrt(g[2 * i] * g[2 * i] + g[2 * i + 1] * g[2 * i + 1])
         if a != a:
             return a
         if a > m:

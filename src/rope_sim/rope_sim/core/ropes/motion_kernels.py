@@ -45,7 +45,7 @@ def explicit_forces(z, v, rest, k, b):
     for s in range(n):
         dx = z[2 * s + 2] - z[2 * s]
         dy = z[2 * s + 3] - z[2 * s + 1]
-        length = max(math.hypot(dx, dy), 1e-12)
+        length = max(math.sqrt(dx * dx + dy * dy), 1e-12)
         c = k[s] * (length - rest[s]) / length
         fx = c * dx + b[s] * (v[2 * s + 2] - v[2 * s])
         fy = c * dy + b[s] * (v[2 * s + 3] - v[2 * s + 1])
@@ -69,7 +69,7 @@ def restore_swing(z, z_start, v_free, m, h):
         qx, qy = z[2 * i] - ax, z[2 * i + 1] - ay
         a_re += px * qx + py * qy
         a_im += px * qy - py * qx
-    size = math.hypot(a_re, a_im)
+    size = math.sqrt(a_re * a_re + a_im * a_im)
     s = h * want / size if size > 0.0 else math.inf
     if not abs(s) <= 1.0:
         return z, False
