@@ -35,6 +35,9 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pymunk-pip</exec_depend>
+  <!-- numba (compiled rope kernels) from PyPI: Debian's python3-numba (0.56) predates numpy 2.4;
+       pip install numba==0.68.1 (brings llvmlite 0.50.0), see docs/install.md -->
+  <exec_depend>python3-numba-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
