@@ -62,6 +62,7 @@ class WorldOptions:
     merge_tiles: bool = True  # few merged static shapes instead of one per tile
     allow_sleep: bool = True  # a resting avatar (without a rope) may sleep
     corner_query: str = "grid"  # straight rope: 'grid' spatial query or 'scan' of all corners
+    skip_rest: bool = True  # a frame that would repeat the last one exactly (a rope at rest) is skipped
 
 
 class World:
@@ -83,6 +84,8 @@ class World:
         self.rope = None
         self.t = 0.0
         self.steps = 0
+        self.rest_frames = 0  # frames skipped because they would have repeated the last one
+        self._last_frame: tuple = (None, None, None)  # (params, rope, avatar) the last frame stepped with
         self._move = (0.0, 0.0)
         self._jump = False
         self._reel_rate = 0.0  # m/s, the winch's current speed (+ pays out)
@@ -307,8 +310,15 @@ class World:
             n = max(n, rope.substeps_needed(dt))
         h = dt / n
         objects = self.objects
+        repeats = self._frame_repeats(rope, n)
         self.last_commands = {"move": list(self._move), "jump": self._jump, "actions": self._actions}
         self._actions = []
+        self._last_frame = (p, rope, self.avatar)
+        if repeats:
+            self.t += dt
+            self.steps += 1
+            self.rest_frames += 1
+            return
         # 1. commands
         if self._jump:
             self.avatar.jump(p)
@@ -337,6 +347,21 @@ class World:
         self._check_avatar()
         if objects is not None:
             self._check_objects(objects)
+
+    def _frame_repeats(self, rope, substeps: int) -> bool:
+        """Whether this frame would repeat the last one exactly, so stepping it changes nothing: a
+        chain at rest (every substep of the last frame reused its settled result, ropes/rest.py),
+        nothing held, reeled, fired or set since, no level objects (they move on their own), and
+        no body moved from outside. A frame depends on nothing else (not on the time)."""
+        if not (self.options.skip_rest and rope is not None and self.objects is None):
+            return False
+        if self._actions or self._jump or self._move != (0.0, 0.0) or self._reel_rate != 0.0:
+            return False
+        last = self._last_frame
+        if last[0] is not self._params or last[1] is not rope or last[2] is not self.avatar:
+            return False
+        at_rest = getattr(rope, "at_rest", None)
+        return at_rest is not None and at_rest(substeps)
 
     def _reel(self, rope, dt: float) -> None:
         """Up pays out, down reels in, within [min, max]. The winch ramps its speed up and down

@@ -28,6 +28,7 @@ import pymunk
 from . import chain_solver
 from .base import ROPE_FILTER, Anchor, Rope, RopeContext
 from .body_mirror import BodyMirror
+from .rest import RestMemo
 from .coupling import apply_correction, is_dynamic, point_inverse_mass
 
 TOLERANCE = 1e-6  # Newton stops once every segment is within this fraction of its spacing
@@ -92,6 +93,7 @@ class ChainRope(Rope):
         self._converged = True  # whether the last projection round reached the length tolerance
         self._gn_passes = chain_solver.GAUSS_NEWTON_PASSES  # Gauss-Newton's share of the next projection
         self._hard = 0  # projections in a row that full Newton finished
+        self.rest_memo = RestMemo()  # the settled substep, while it repeats itself (rest.py)
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -183,6 +185,14 @@ class ChainRope(Rope):
             self._x, self._v = self._gather()
             return
         x, v = self._gather()
+        grip = self.ctx.grip()  # N the avatar's feet hold now (0: not standing still on the ground)
+        key = self._rest_key(h, grip)
+        if key is None:
+            self.rest_memo.clear()
+        again = self.rest_memo.recall(key, x, v) if key is not None else None
+        if again is not None:
+            self._scatter(*again)
+            return
         w = self._weights(x)
         w0 = float(w[0])
         if self.compliant:
@@ -193,7 +203,6 @@ class ChainRope(Rope):
         # predict with the new velocities (symplectic Euler), so gravity enters the projection
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
         xp = x + self._pending_gravity(h) * h
-        grip = self.ctx.grip()  # N the avatar's feet hold now (0: not standing still on the ground)
         # (not for an avatar standing on the ground: its feet, not the rope, set where it rests)
         settling = abs(v[-1]) < SETTLE_SPEED and grip == 0.0
         exact = SETTLE_ACCEL * h * h if settling else 0.0  # off the closest point by at most this (m)
@@ -210,7 +219,7 @@ class ChainRope(Rope):
             xh, lh = self._project(xp, held, alpha_t, h, v, exact)
             if self._converged and float(lh.min()) >= 0.0 and self._feet_hold(xh, lh, grip, 1.0 / w[-1], h):
                 xn, lam, w = xh, lh, held
-        v_in0 = v[0]
+        v_in, v_in0 = v, v[0]
         v = v + (xn - xp) / h
         if self.compliant and self._damping > 0.0:
             v = chain_solver.damp(v, xn, w, h * self._damping / self.rest)
@@ -225,6 +234,26 @@ class ChainRope(Rope):
         else:
             self.tension = float(lam[-1] / (h * h))
             self.anchor_tension = float(lam[0] / (h * h))
+        if key is not None and settling and self._converged and w is self._w:
+            # (within a tenth of what the settling projection resolves, as a force per unit mass)
+            self.rest_memo.store(key, x, v_in, xn, v, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
+
+    def _rest_key(self, h: float, grip: float) -> tuple | None:
+        """What a resting substep's result depends on besides its input state (rest.py); None when
+        it cannot rest: a moving anchor, reeling, or feet on the ground holding the rope."""
+        if self._static_anchor is None or self._reel_steps or grip != 0.0:
+            return None
+        p = self.ctx.params()
+        return (h, self._stiffness, self._damping, self.ctx.avatar.mass, id(self.rest), p["physics.iterations"],
+                tuple(self.ctx.space.gravity))
+
+    def at_rest(self, substeps: int) -> bool:
+        """Whether the last ``substeps`` substeps all reused the resting result and nobody moved a
+        body since: the next frame would repeat the last one exactly (World._frame_repeats)."""
+        if self.rest_memo.hits < substeps:
+            return False
+        x, v = self._gather()
+        return np.array_equal(x, self._x) and np.array_equal(v, self._v)
 
     def _project(self, xp: np.ndarray, w: np.ndarray, alpha_t: np.ndarray, h: float, v: np.ndarray,
                  exact: float) -> tuple[np.ndarray, np.ndarray]:

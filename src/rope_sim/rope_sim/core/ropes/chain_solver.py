@@ -228,3 +228,10 @@ def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, m: np.
     """
     out, turned = mk.restore_swing(_xy(z), _xy(z_start), _xy(v_free), _f64(m), float(h))
     return out.view(np.complex128) if turned else z
+
+
+def states_close(x: np.ndarray, v: np.ndarray, x_ref: np.ndarray, v_ref: np.ndarray, tol_x: float,
+                 tol_v: float) -> bool:
+    """Whether complex positions and velocities are within tol_x, tol_v of a reference (per
+    coordinate; same lengths)."""
+    return bool(mk.states_close(_xy(x), _xy(v), _xy(x_ref), _xy(v_ref), float(tol_x), float(tol_v)))

@@ -89,3 +89,13 @@ def restore_swing(z, z_start, v_free, m, h):
         out[2 * i] = ax + (qx * c - qy * sn)
         out[2 * i + 1] = ay + (qx * sn + qy * c)
     return out, True
+
+
+@kernel
+def states_close(x, v, x_ref, v_ref, tol_x, tol_v):
+    """Whether every position is within ``tol_x`` and every velocity within ``tol_v`` of the
+    reference, per coordinate (NaN is never close)."""
+    for i in range(x.shape[0]):
+        if not (abs(x[i] - x_ref[i]) <= tol_x and abs(v[i] - v_ref[i]) <= tol_v):
+            return False
+    return True
