@@ -94,6 +94,10 @@ class ChainRope(Rope):
         self._gn_passes = chain_solver.GAUSS_NEWTON_PASSES  # Gauss-Newton's share of the next projection
         self._hard = 0  # projections in a row that full Newton finished
         self.rest_memo = RestMemo()  # the settled substep, while it repeats itself (rest.py)
+        self._alpha_key: tuple | None = None
+        self._alpha_rest: np.ndarray | None = None
+        self._alpha_t = np.zeros(0)
+        self._masses: tuple = (None, np.zeros(0))  # (inverse masses they were made from, masses)
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -195,10 +199,7 @@ class ChainRope(Rope):
             return
         w = self._weights(x)
         w0 = float(w[0])
-        if self.compliant:
-            alpha_t = self.rest / self._stiffness / (h * h)
-        else:
-            alpha_t = np.zeros_like(self.rest)
+        alpha_t = self._compliance(h)
         # pymunk moved the positions with the velocities from before this substep's gravity:
         # predict with the new velocities (symplectic Euler), so gravity enters the projection
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
@@ -228,15 +229,23 @@ class ChainRope(Rope):
         if self.compliant:
             # T = EA·strain of the end segments, from the final geometry: the multipliers summed
             # over the contact rounds overstate it when a block pushes the points back
-            ends = np.abs(xn[[1, -1]] - xn[[0, -2]])
-            t = self._stiffness * np.maximum(ends - self.rest[[0, -1]], 0.0) / self.rest[[0, -1]]
-            self.anchor_tension, self.tension = float(t[0]), float(t[1])
+            r0, r1 = float(self.rest[0]), float(self.rest[-1])
+            self.anchor_tension = self._stiffness * max(abs(complex(xn[1] - xn[0])) - r0, 0.0) / r0
+            self.tension = self._stiffness * max(abs(complex(xn[-1] - xn[-2])) - r1, 0.0) / r1
         else:
             self.tension = float(lam[-1] / (h * h))
             self.anchor_tension = float(lam[0] / (h * h))
         if key is not None and settling and self._converged and w is self._w:
             # (within a tenth of what the settling projection resolves, as a force per unit mass)
             self.rest_memo.store(key, x, v_in, xn, v, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
+
+    def _compliance(self, h: float) -> np.ndarray:
+        """α̃ = compliance / h² per segment (0: inextensible), kept while h, EA and the rest lengths are."""
+        key = (h, self._stiffness, self.compliant)
+        if key != self._alpha_key or self._alpha_rest is not self.rest:
+            self._alpha_key, self._alpha_rest = key, self.rest
+            self._alpha_t = self.rest / self._stiffness / (h * h) if self.compliant else np.zeros_like(self.rest)
+        return self._alpha_t
 
     def _rest_key(self, h: float, grip: float) -> tuple | None:
         """What a resting substep's result depends on besides its input state (rest.py); None when
@@ -292,7 +301,7 @@ class ChainRope(Rope):
             # short feeds its error into the swing (and can blow its energy up).
             # (it turns the chain about node 0: not while the avatar end is pinned, w = 0, too)
             if first and self._static_anchor is not None and w[-1] > 0.0 and self._calm > CALM_SUBSTEPS:
-                m = np.concatenate(([0.0], 1.0 / w[1:]))  # interior points always have mass
+                m = self._point_masses(w)
                 xn = chain_solver.restore_swing(xn, start, v, m, h)
             first = False
             if blocks is None:
@@ -304,6 +313,14 @@ class ChainRope(Rope):
             if not touched:
                 break
         return xn, lam
+
+    def _point_masses(self, w: np.ndarray) -> np.ndarray:
+        """Masses, 0 for the anchor (interior points always have mass); kept while w is unchanged."""
+        last, m = self._masses
+        if last is None or len(last) != len(w) or not np.array_equal(last, w):
+            m = np.concatenate(([0.0], 1.0 / w[1:]))
+            self._masses = (w.copy(), m)
+        return m
 
     def _feet_hold(self, xn: np.ndarray, lam: np.ndarray, grip: float, mass: float, h: float) -> bool:
         """Whether the avatar's feet can take the pull the fixed-end projection needed: sideways
@@ -320,7 +337,7 @@ class ChainRope(Rope):
         """Enough substeps that no point moves more than MAX_SPACINGS_PER_SUBSTEP spacings in one:
         past that the projection's start is so far from its answer that Newton stalls (a fast,
         fine chain at a low frame rate)."""
-        speed = float(np.abs(self._v).max()) if self._v.size else 0.0
+        speed = chain_solver.state_summary(self._x, self._v)[6] if self._v.size else 0.0
         need = speed * dt / (MAX_SPACINGS_PER_SUBSTEP * self.spacing)
         return int(min(math.ceil(need), MAX_SUBSTEPS)) if need > 1.0 else 1
 
@@ -351,6 +368,7 @@ class ChainRope(Rope):
         delta = length - self.rest.sum()
         if delta == 0.0:
             return
+        self.rest_memo.clear()
         rest = self.rest.copy()
         rest[-1] += delta
         x, v = self._x, self._v
@@ -407,17 +425,16 @@ class ChainRope(Rope):
         return float(np.abs(np.diff(self._x)).sum())
 
     def fault(self) -> str | None:
-        # Rope.fault's checks on the arrays this rope keeps anyway: every frame, so it stays cheap
-        x = self._x
-        if not np.isfinite(x).all() or not np.isfinite(self._v).all():
+        # Rope.fault's checks on the arrays this rope keeps anyway: every frame, so in one pass
+        finite, lo_x, hi_x, lo_y, hi_y, length, vmax = chain_solver.state_summary(self._x, self._v)
+        if not finite:
             return "non-finite rope state"
         x0, y0, x1, y1 = self.ctx.bounds
-        re, im = x.real, x.imag
-        if re.min() < x0 or re.max() > x1 or im.min() < y0 or im.max() > y1:
+        if lo_x < x0 or hi_x > x1 or lo_y < y0 or hi_y > y1:
             return "rope left the level"
-        if self.length > MAX_STRETCH * self.rest_length:
+        if length > MAX_STRETCH * self.rest_length:
             return f"rope stretched beyond {MAX_STRETCH:g} times its rest length (blow-up)"
-        if self._v.size and float(np.abs(self._v).max()) > 1e3:
+        if vmax > 1e3:
             return "rope speed above 1000 m/s (energy spike)"
         return None
 

@@ -235,3 +235,9 @@ def states_close(x: np.ndarray, v: np.ndarray, x_ref: np.ndarray, v_ref: np.ndar
     """Whether complex positions and velocities are within tol_x, tol_v of a reference (per
     coordinate; same lengths)."""
     return bool(mk.states_close(_xy(x), _xy(v), _xy(x_ref), _xy(v_ref), float(tol_x), float(tol_v)))
+
+
+def state_summary(x: np.ndarray, v: np.ndarray) -> tuple:
+    """(all finite, min x, max x, min y, max y, length along the points, largest speed) of complex
+    positions and velocities, in one pass."""
+    return mk.state_summary(_xy(x), _xy(v))

@@ -99,3 +99,21 @@ def states_close(x, v, x_ref, v_ref, tol_x, tol_v):
         if not (abs(x[i] - x_ref[i]) <= tol_x and abs(v[i] - v_ref[i]) <= tol_v):
             return False
     return True
+
+
+@kernel
+def state_summary(x, v):
+    """One pass over a chain's positions and velocities: (all finite, min x, max x, min y, max y,
+    length along the points, largest speed)."""
+    finite = True
+    lo_x, hi_x, lo_y, hi_y = np.inf, -np.inf, np.inf, -np.inf
+    length, vmax = 0.0, 0.0
+    for i in range(x.shape[0] // 2):
+        px, py, vx, vy = x[2 * i], x[2 * i + 1], v[2 * i], v[2 * i + 1]
+        finite = finite and np.isfinite(px) and np.isfinite(py) and np.isfinite(vx) and np.isfinite(vy)
+        lo_x, hi_x, lo_y, hi_y = min(lo_x, px), max(hi_x, px), min(lo_y, py), max(hi_y, py)
+        vmax = max(vmax, math.sqrt(vx * vx + vy * vy))
+        if i > 0:
+            dx, dy = px - x[2 * i - 2], py - x[2 * i - 1]
+            length += math.sqrt(dx * dx + dy * dy)
+    return finite, lo_x, hi_x, lo_y, hi_y, length, vmax
