@@ -121,6 +121,21 @@ def test_explicit_forces_kernel_matches_its_python_source():
     _same(mk.explicit_forces(*args), jit.python_version(mk.explicit_forces)(*args), scale=1e5)
 
 
+def test_the_glue_kernels_match_their_python_source():
+    rng = np.random.default_rng(9)
+    z = np.cumsum(rng.normal(0, 0.3, 26))
+    v, zp = rng.normal(0, 1.0, 26), z + rng.normal(0, 1e-3, 26)
+    w = np.concatenate(([0.0], np.full(11, 80.0), [0.2]))
+    movable = np.arange(13) > 0
+    cases = [(mk.projected_velocities, (v, z, zp, w, 1 / 120, np.full(12, 0.02), True)),
+             (mk.projected_velocities, (v, z, zp, w, 1 / 120, np.ones(1), False)),
+             (mk.state_summary, (z, v)), (mk.movable_bounds, (z, movable)),
+             (mk.states_close, (z, v, z + 1e-12, v, 1e-11, 1e-9)), (mk.states_close, (z, v, z + 1e-10, v, 1e-11, 1e-9))]
+    for fn, args in cases:
+        _same(fn(*args), jit.python_version(fn)(*args), scale=100.0)
+    assert mk.states_close(*cases[4][1]) and not mk.states_close(*cases[5][1])
+
+
 def _tridiag(rng, n):
     return rng.uniform(-1, 1, n - 1), rng.uniform(-1, 1, n), rng.uniform(-1, 1, n - 1)
 

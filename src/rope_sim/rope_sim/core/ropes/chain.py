@@ -221,9 +221,8 @@ class ChainRope(Rope):
             if self._converged and float(lh.min()) >= 0.0 and self._feet_hold(xh, lh, grip, 1.0 / w[-1], h):
                 xn, lam, w = xh, lh, held
         v_in, v_in0 = v, v[0]
-        v = v + (xn - xp) / h
-        if self.compliant and self._damping > 0.0:
-            v = chain_solver.damp(v, xn, w, h * self._damping / self.rest)
+        damped = self.compliant and self._damping > 0.0
+        v = chain_solver.projected_velocities(v, xn, xp, w, h, h * self._damping / self.rest if damped else None)
         self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
         self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
         if self.compliant:

@@ -241,3 +241,15 @@ def state_summary(x: np.ndarray, v: np.ndarray) -> tuple:
     """(all finite, min x, max x, min y, max y, length along the points, largest speed) of complex
     positions and velocities, in one pass."""
     return mk.state_summary(_xy(x), _xy(v))
+
+
+def projected_velocities(v: np.ndarray, z: np.ndarray, z_pred: np.ndarray, w: np.ndarray, h: float,
+                         b_h: np.ndarray | None) -> np.ndarray:
+    """v + (z − z_pred)/h, then ``damp`` with ``b_h`` unless it is None (complex arrays)."""
+    damped = b_h is not None
+    out = mk.projected_velocities(_xy(v), _xy(z), _xy(z_pred), _f64(w), float(h),
+                                  _f64(b_h) if damped else _NO_DAMPING, damped)
+    return out.view(np.complex128)
+
+
+_NO_DAMPING = np.ones(1)

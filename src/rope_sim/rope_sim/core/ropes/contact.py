@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import kernel
+from .motion_kernels import movable_bounds
 
 
 CANDIDATE_MARGIN = 1.0  # m: the candidate blocks are found for the points' box grown by this
@@ -48,11 +49,10 @@ class BlockSet:
         """
         # bounds of the movable points only: the anchor sits on a block's surface, and counting it
         # would make that block a candidate in every substep
-        zm = z[movable]
-        if zm.size == 0:
+        zf = np.ascontiguousarray(z, dtype=np.complex128).view(np.float64)
+        count, lo_x, hi_x, lo_y, hi_y = movable_bounds(zf, np.ascontiguousarray(movable, dtype=bool))
+        if count == 0:
             return z, False
-        xr, yi = zm.real, zm.imag
-        lo_x, hi_x, lo_y, hi_y = float(xr.min()), float(xr.max()), float(yi.min()), float(yi.max())
         c = self._cand
         if (c is None or c[0] is not radius or c[1] is not movable or len(z) != c[2]
                 or not (c[3] <= lo_x and hi_x <= c[4] and c[5] <= lo_y and hi_y <= c[6])):
@@ -60,7 +60,6 @@ class BlockSet:
         idx, rad, mov = c[7:]
         if idx.size == 0:
             return z, False
-        zf = np.ascontiguousarray(z, dtype=np.complex128).view(np.float64)
         out, touched = push_out_kernel(zf, rad, mov, self.x0, self.y0, self.x1, self.y1, idx)
         return (out.view(np.complex128), True) if touched else (z, False)
 

@@ -17,12 +17,20 @@ from .linalg_kernels import spd_tridiag_solve
 @kernel
 def damp(v_in, z, w, b_h):
     """Solve (J·W·Jᵀ + (h·B)⁻¹) μ = J·v and return the damped velocities."""
+    v = v_in.copy()
+    damp_into(v, z, w, b_h)
+    return v
+
+
+@kernel
+def damp_into(v, z, w, b_h):
+    """``damp``, on ``v`` in place."""
     n = b_h.shape[0]
     length, nx, ny = np.empty(n), np.empty(n), np.empty(n)
     u, diag, dd, off, mu = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     directions(z, length, nx, ny)
     for s in range(n):
-        u[s] = (v_in[2 * s + 2] - v_in[2 * s]) * nx[s] + (v_in[2 * s + 3] - v_in[2 * s + 1]) * ny[s]
+        u[s] = (v[2 * s + 2] - v[2 * s]) * nx[s] + (v[2 * s + 3] - v[2 * s + 1]) * ny[s]
         diag[s] = w[s] + w[s + 1] + 1.0 / b_h[s]
         if s < n - 1:
             off[s] = -w[s + 1] * (nx[s] * nx[s + 1] + ny[s] * ny[s + 1])
@@ -32,9 +40,19 @@ def damp(v_in, z, w, b_h):
     elif spd_tridiag_solve(dd, off, u, mu) != 0:
         for s in range(n):
             mu[s] = u[s] / diag[s]
-    v = v_in.copy()
     move_nodes(v, w, nx, ny, mu)
-    return v
+
+
+@kernel
+def projected_velocities(v, z, z_pred, w, h, b_h, with_damping):
+    """Velocities after a projection: v + (z − z_pred)/h (position-based dynamics), then the axial
+    damping when ``with_damping`` (``b_h`` = h·b per segment). Returns new velocities."""
+    out = np.empty_like(v)
+    for i in range(v.shape[0]):
+        out[i] = v[i] + (z[i] - z_pred[i]) / h
+    if with_damping:
+        damp_into(out, z, w, b_h)
+    return out
 
 
 @kernel
@@ -117,3 +135,16 @@ def state_summary(x, v):
             dx, dy = px - x[2 * i - 2], py - x[2 * i - 1]
             length += math.sqrt(dx * dx + dy * dy)
     return finite, lo_x, hi_x, lo_y, hi_y, length, vmax
+
+
+@kernel
+def movable_bounds(z, movable):
+    """(count, min x, max x, min y, max y) of the movable points of interleaved positions ``z``."""
+    count = 0
+    lo_x, hi_x, lo_y, hi_y = np.inf, -np.inf, np.inf, -np.inf
+    for i in range(movable.shape[0]):
+        if movable[i]:
+            count += 1
+            px, py = z[2 * i], z[2 * i + 1]
+            lo_x, hi_x, lo_y, hi_y = min(lo_x, px), max(hi_x, px), min(lo_y, py), max(hi_y, py)
+    return count, lo_x, hi_x, lo_y, hi_y
