@@ -314,11 +314,12 @@ class ChainRope(Rope):
         return xn, lam
 
     def _point_masses(self, w: np.ndarray) -> np.ndarray:
-        """Masses, 0 for the anchor (interior points always have mass); kept while w is unchanged."""
+        """Masses, 0 for the anchor (interior points always have mass); kept while the rope's are."""
+        key = (len(w), float(w[-1]), self.node_mass)  # (the interior points' inverse masses are 1/node_mass)
         last, m = self._masses
-        if last is None or len(last) != len(w) or not np.array_equal(last, w):
+        if last != key:
             m = np.concatenate(([0.0], 1.0 / w[1:]))
-            self._masses = (w.copy(), m)
+            self._masses = (key, m)
         return m
 
     def _feet_hold(self, xn: np.ndarray, lam: np.ndarray, grip: float, mass: float, h: float) -> bool:

@@ -60,6 +60,8 @@ SHAKE_STALL = 0.25  # a pass that shrinks the residual less than this much ends 
 
 def _xy(z: np.ndarray) -> np.ndarray:
     """Complex positions as interleaved float64 (x, y) pairs: a view, no copy when contiguous."""
+    if z.dtype == np.complex128 and z.flags.c_contiguous:
+        return z.view(np.float64)
     return np.ascontiguousarray(z, dtype=np.complex128).view(np.float64)
 
 
