@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -179,6 +180,14 @@ class StepReport:
 
 # --- the core ------------------------------------------------------------------------------------
 
+def _warm_ropes() -> None:
+    from rope_sim.core.ropes import warm_up
+    from rope_sim.core.ropes.warm import KINDS
+
+    for kind in KINDS:
+        warm_up(kind)
+
+
 class SimCore:
     """One World, stepped in real time, shared by the /world and /rope nodes.
 
@@ -198,6 +207,9 @@ class SimCore:
         self.ros = {k: full[k] for k in full if P.SPECS[k].scope == "ros"}
         self.level = level
         self.world = World(level, {k: full[k] for k in full if P.SPECS[k].scope == "core"})
+        # compile or load every rope type's kernels now, off the step's path, so the first rope
+        # fired does not stall the loop (core/ropes/warm.py)
+        threading.Thread(target=_warm_ropes, name="rope-kernels-warm-up", daemon=True).start()
         self.watchdog = InputWatchdog(self.ros["input.timeout"])
         self.paused = False
         self.on_state: list[Callable[[list], None]] = []
