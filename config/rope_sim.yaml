@@ -19,11 +19,14 @@ world:
     level: 'default.tmx'  # any; set: reloads the level
     sim:
       real_time_factor: 1.0  # 0.01 … 100; live
+      unpaced: false  # true | false; live
     input:
       timeout: 0.5  # s, 0.01 … 10; live
     joy:
       axis_x: 0  # index, 0 … 31; live
       axis_y: 1  # index, 0 … 31; live
+      scale_x: -1.0  # -10 … 10; live
+      scale_y: 1.0  # -10 … 10; live
       button_jump: 0  # index, 0 … 31; live
       button_fire: 1  # index, 0 … 31; live
       button_release: 2  # index, 0 … 31; live

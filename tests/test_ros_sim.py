@@ -1,7 +1,7 @@
 """Tests of the ``sim`` executable (/world and /rope in one process) and its adapters.
 
 The first part needs no ROS graph: the parameter file against the table, descriptors, message
-conversions and the SimCore's pacing, watchdog and input checks. The second part starts
+conversions and the SimSession's pacing, watchdog and input checks. The second part starts
 ``python -m rope_sim.sim`` as a subprocess over real DDS on the loopback and talks to it with the
 rclpy client APIs ``ros2 param`` / ``ros2 service`` / ``ros2 topic`` use. One sim process serves
 the module (its own ROS domain); tests that need a known state call /world/reset first. Tests that
@@ -22,8 +22,10 @@ from ros_probe import REPO, next_domain, start_sim, stop
 from ros_probe import Probe as BaseProbe
 
 from rope_sim.adapters.ros import params_bridge as PB
-from rope_sim.adapters.ros.sim_core import (MAX_CATCHUP_STEPS, InputWatchdog, SimCore, check_live_spec,
-                                            check_record_path, check_twist, joy_input)
+from rope_sim.adapters.ros.inputs import InputWatchdog, check_twist, joy_input, twist_input
+from rope_sim.adapters.ros.pacing import MAX_CATCHUP_STEPS
+from rope_sim.adapters.ros.session import SimSession
+from rope_sim.adapters.ros.sim_core import check_live_spec, check_record_path
 from rope_sim.core import params as P
 from rope_sim.core.level import Level, load_level
 from rope_sim.paths import find_level
@@ -143,7 +145,8 @@ def test_input_checks():
     assert "non-finite" in check_twist(float("nan"), 0.0, 0.0)
     assert "out of range" in check_twist(0.0, 5e3, 0.0)
     mapping = {s.name: s.default for s in P.PARAMS if s.name.startswith("joy.")}
-    assert joy_input([0.5, -1.0], [0, 1, 0], mapping) == (0.5, -1.0, False, True, False)
+    # joy.scale_x defaults to -1 (the joy driver reports left as +1; changed on purpose, issue 15)
+    assert joy_input([0.5, -1.0], [0, 1, 0], mapping) == (-0.5, -1.0, False, True, False)
     assert "axes" in joy_input([0.5], [0, 1, 0], mapping)
     assert "buttons" in joy_input([0.5, 0.0], [1], mapping)
     assert "non-finite" in joy_input([float("inf"), 0.0], [0, 0, 0], mapping)
@@ -158,9 +161,9 @@ def test_watchdog_zeroes_stale_sources_and_sums_fresh_ones():
     assert w.held(11.0) == (0.0, 0.0, False)
 
 
-def _core(**values) -> SimCore:
+def _core(**values) -> SimSession:
     clock = [100.0]
-    core = SimCore(load_level(find_level("default")), values, wall=lambda: clock[0])
+    core = SimSession(load_level(find_level("default")), values, wall=lambda: clock[0])
     core.fake_clock = clock
     return core
 
@@ -229,6 +232,127 @@ def test_record_settings_checks(tmp_path):
     assert check_live_spec("yes") is not None
 
 
+# --- input as real drivers send it ----------------------------------------------------------------
+
+#: teleop_twist_keyboard at its defaults (speed 0.5, turn 1.0): key -> (linear x, y, z, angular z)
+TELEOP_TWIST_KEYBOARD = {
+    "i": (0.5, 0.0, 0.0, 0.0), ",": (-0.5, 0.0, 0.0, 0.0),
+    "j": (0.0, 0.0, 0.0, 1.0), "l": (0.0, 0.0, 0.0, -1.0),
+    "u": (0.5, 0.0, 0.0, 1.0), "o": (0.5, 0.0, 0.0, -1.0),
+    "J": (0.0, 0.5, 0.0, 0.0), "L": (0.0, -0.5, 0.0, 0.0),
+    "t": (0.0, 0.0, 0.5, 0.0), "b": (0.0, 0.0, -0.5, 0.0), "k": (0.0, 0.0, 0.0, 0.0),
+}
+
+
+def driver_joy(**pushed):
+    """(axes, buttons) as the ROS joy driver sends them for an Xbox-style pad at rest (8 axes,
+    triggers at +1, 11 buttons), with ``a<i>=value`` axes pushed. Horizontal axes: +1 is left."""
+    axes = [0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    for name, value in pushed.items():
+        axes[int(name[1:])] = float(value)
+    return axes, [0] * 11
+
+
+def test_joy_as_the_driver_sends_it_walks_the_way_the_stick_points():
+    core = _core()
+    axes, buttons = driver_joy(a0=1.0)  # left stick fully left
+    assert core.on_joy(axes, buttons, now=core.fake_clock[0]) == (None, [])
+    core.tick(core.fake_clock[0])
+    assert core.world.move == (-1.0, 0.0)
+    axes, buttons = driver_joy(a0=-1.0, a1=1.0)  # right and up
+    core.on_joy(axes, buttons, now=core.fake_clock[0])
+    core.tick(core.fake_clock[0] + DT)
+    assert core.world.move == (1.0, 1.0)
+    core.set_params({"joy.axis_x": 6, "joy.axis_y": 7})  # the D-pad: the same sign as the sticks
+    axes, buttons = driver_joy(a6=1.0)
+    core.on_joy(axes, buttons, now=core.fake_clock[0])
+    core.tick(core.fake_clock[0] + 2 * DT)
+    assert core.world.move == (-1.0, 0.0)
+    core.set_params({"joy.scale_x": 1.0})  # a driver or remapper that reports right as +1
+    core.on_joy(axes, buttons, now=core.fake_clock[0])
+    core.tick(core.fake_clock[0] + 3 * DT)
+    assert core.world.move == (1.0, 0.0)
+    with pytest.raises(P.ParamError, match="joy.scale_x"):
+        core.set_params({"joy.scale_x": math.inf})
+
+
+def test_teleop_twist_keyboard_default_keys_walk_jump_and_aim():
+    expected = {"i": (0.5, 0.0, False), ",": (-0.5, 0.0, False), "j": (-1.0, 0.0, False),
+                "l": (1.0, 0.0, False), "u": (-0.5, 0.0, False), "o": (1.0, 0.0, False),
+                "J": (0.0, 0.5, False), "L": (0.0, -0.5, False), "t": (0.0, 0.0, True),
+                "b": (0.0, 0.0, False), "k": (0.0, 0.0, False)}
+    for key, (x, y, z, az) in TELEOP_TWIST_KEYBOARD.items():
+        core = _core()
+        assert core.on_cmd_vel(x, y, z, now=core.fake_clock[0], angular_z=az) is None, key
+        core.tick(core.fake_clock[0])
+        mx, my = expected[key][:2]
+        assert core.world.move == (mx, my), key
+        assert core.watchdog.held(core.fake_clock[0])[2] is expected[key][2], key
+    assert twist_input(0.0, 0.0, 1.0) == (0.0, 0.0, True)  # our own teleop's jump
+    assert "non-finite" in twist_input(0.0, 0.0, 0.0, math.nan)
+
+
+def test_unpaced_runs_slices_of_steps_and_is_validated():
+    t = [100.0]
+
+    def wall():  # every reading advances 1 ms, so a slice ends after UNPACED_SLICE_S
+        t[0] += 0.001
+        return t[0]
+
+    from rope_sim.adapters.ros.pacing import UNPACED_SLICE_S, UNPACED_TICK_S
+
+    core = SimSession(load_level(find_level("default")), {}, wall=wall)
+    calls = []
+    core.on_timing.append(lambda: calls.append(core.tick_period()))
+    steps = []
+    core.on_state.append(lambda events: steps.append(core.world.steps))
+    core.set_params({"sim.unpaced": True})
+    assert calls == [UNPACED_TICK_S]
+    n = core.tick()
+    assert n == pytest.approx(UNPACED_SLICE_S / 0.001, abs=2) and n > MAX_CATCHUP_STEPS
+    assert steps[-n:] == list(range(1, n + 1))  # every step notified (published)
+    stats = core.stats()
+    assert stats["unpaced"] is True and stats["rtf_target"] == 0.0 and stats["cpu_percent"] >= 0.0
+    core.set_paused(True)
+    assert core.tick() == 0
+    with pytest.raises(P.ParamError, match="sim.unpaced"):
+        core.set_params({"sim.unpaced": 1})
+    assert core.unpaced()
+    core.set_params({"sim.unpaced": False})
+    assert calls[-1] == pytest.approx(DT)
+
+
+def test_diagnostics_status_paced_and_unpaced():
+    from rope_sim.adapters.ros.messages import diagnostics_msg
+
+    behind = diagnostics_msg({"rtf": 0.5, "paused": False, "unpaced": False}, 1.0, 1.0).status[0]
+    assert behind.level == behind.WARN and "behind real time" in behind.message
+    fast = diagnostics_msg({"rtf": 0.5, "paused": False, "unpaced": True}, 1.0, 1.0).status[0]
+    assert fast.level == fast.OK and fast.message.startswith("unpaced")
+
+
+def test_state_builders_reuse_messages_and_match_fresh_ones():
+    from rope_sim.adapters.ros import messages as M
+    from rope_sim.adapters.ros.state_msgs import DynamicMarkersBuilder, RopePathBuilder
+    from rope_sim.core.world import World
+
+    world = World(load_level(find_level("default")))
+    path_b, markers_b = RopePathBuilder(), DynamicMarkersBuilder()
+    world.set_input(0.0, 1.0)
+    assert world.fire().ok
+    for _ in range(30):
+        world.step()
+        path, markers = path_b.build(world, world.t), markers_b.build(world, world.t)
+    assert path is path_b.build(world, world.t)  # the same object, refilled
+    assert path == M.rope_path_msg(world, world.t)
+    assert markers == M.dynamic_markers_msg(world, world.t)
+    assert len(path.poses) >= 2 and path.poses[-1].header.stamp == path.header.stamp
+    world.release()
+    world.step()
+    assert path_b.build(world, world.t).poses == []
+    assert {m.ns: m.action for m in markers_b.build(world, world.t).markers}["rope"] == 2  # DELETE
+
+
 # =================================================================================================
 # Over DDS: the sim as a subprocess
 # =================================================================================================
@@ -248,10 +372,12 @@ class Probe(BaseProbe):
         self._holding = False
         self.node.create_timer(0.05, self._send_cmd)
 
-    def hold(self, x=0.0, y=0.0, z=0.0) -> None:
-        """Publish this /cmd_vel at 20 Hz while spinning (a zero one stops the repeats)."""
+    def hold(self, x=0.0, y=0.0, z=0.0, az=0.0) -> None:
+        """Publish this /cmd_vel (linear x, y, z, angular z) at 20 Hz while spinning (a zero one
+        stops the repeats)."""
         self._cmd.linear.x, self._cmd.linear.y, self._cmd.linear.z = float(x), float(y), float(z)
-        self._holding = (x, y, z) != (0.0, 0.0, 0.0)
+        self._cmd.angular.z = float(az)
+        self._holding = (x, y, z, az) != (0.0, 0.0, 0.0, 0.0)
         self._cmd_pub.publish(self._cmd)
 
     def _send_cmd(self) -> None:
@@ -590,6 +716,117 @@ def test_level_parameter_reloads_the_level(sim):
     assert p.wait_for(lambda: any(json.loads(e.data)["kind"] == "level_loaded" for e in events))
     (res,) = p.set("world", level="default.tmx")
     assert res.successful
+
+
+@pytest.mark.ros
+def test_joy_driver_stick_left_walks_left_over_dds(sim):
+    """axis 0 = +1 is the joy driver's "left": the avatar must walk left (it walked right)."""
+    from sensor_msgs.msg import Joy
+
+    _reset(sim)
+    p = sim.probe
+    x0, _ = _odom_xy(sim)
+    axes, buttons = driver_joy(a0=1.0)
+    left = Joy(axes=axes, buttons=buttons)
+    end = p.wait_for(lambda: (p.publish("/joy", left), _odom_xy(sim)[0] < x0 - 1.0)[1])
+    rest_axes, _ = driver_joy()
+    p.publish("/joy", Joy(axes=rest_axes, buttons=buttons))
+    assert end, f"avatar at x = {_odom_xy(sim)[0]:.2f} m after stick left from {x0:.2f} m"
+
+
+@pytest.mark.ros
+def test_teleop_twist_keyboard_keys_walk_and_jump_over_dds(sim):
+    """The Twists teleop_twist_keyboard sends for l, j and t (angular.z -1, +1; linear.z +0.5)."""
+    p = sim.probe
+    for key, moved in (("l", lambda x, y, x0, y0: x > x0 + 1.0), ("j", lambda x, y, x0, y0: x < x0 - 1.0),
+                       ("t", lambda x, y, x0, y0: y > y0 + 0.5)):
+        _reset(sim)
+        x0, y0 = _odom_xy(sim)
+        x, y, z, az = TELEOP_TWIST_KEYBOARD[key]
+        p.hold(x, y, z, az)
+        ok = p.wait_for(lambda: moved(*_odom_xy(sim), x0, y0))
+        p.hold(*TELEOP_TWIST_KEYBOARD["k"])
+        assert ok, f"key {key}: avatar at {_odom_xy(sim)} from ({x0:.2f}, {y0:.2f})"
+
+
+@pytest.mark.ros
+def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_domain_id, tmp_path):
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    import time
+
+    log_path = tmp_path / "sim.log"
+    proc = start_sim(ros_domain_id, log_path, "-p", "sim.unpaced:=true", "-p", "physics.rate:=60")
+    probe = Probe(ros_domain_id)
+    try:
+        _wait_running(probe, proc, log_path)
+        deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        clock = probe.listen("/clock", Clock, deep, key="deep_clock")
+        w0 = time.monotonic()
+        probe.spin_for(1.5)
+        wall = time.monotonic() - w0
+        stamps = [m.clock.sec * 10**9 + m.clock.nanosec for m in clock]
+        assert len(stamps) > 100, log_path.read_text(errors="replace")
+        sim_s = (stamps[-1] - stamps[0]) * 1e-9
+        assert sim_s > 2.0 * wall, (sim_s, wall)  # faster than real time
+        steps = np.diff(np.array(stamps)) * 1e-9 * 60.0
+        assert np.all(np.abs(steps - 1.0) < 1e-6), steps[np.abs(steps - 1.0) >= 1e-6][:10]  # every step
+        # Input and services are still served between slices.
+        odom = probe.listen("/avatar/odom", Odometry, deep, key="deep_odom")
+        assert probe.trigger("/world/reset").success
+        right = Twist()
+        right.linear.x = 1.0
+        assert probe.wait_for(lambda: (probe.publish("/cmd_vel", right),
+                                       bool(odom) and odom[-1].pose.pose.position.x > SPAWN[0] + 1.0)[1])
+        (res,) = probe.set("world", sim__unpaced=False)
+        assert res.successful
+        (res,) = probe.set("world", sim__unpaced=3)
+        assert not res.successful
+    finally:
+        probe.close()
+    assert stop(proc) in (0, -signal.SIGINT)
+    assert "Traceback" not in log_path.read_text(errors="replace")
+
+
+@pytest.mark.ros
+def test_heavy_topics_are_built_only_while_someone_subscribes(ros_domain_id):
+    """/markers and /rope/path are sent only with a subscriber; /clock and /avatar/odom always."""
+    from nav_msgs.msg import Path as PathMsg
+    from visualization_msgs.msg import MarkerArray
+
+    from rope_sim.adapters.ros.rope_node import RopeNode
+    from rope_sim.adapters.ros.world_node import LATCHED_QOS, WorldNode
+
+    probe = Probe(ros_domain_id)
+    try:
+        world_node, rope_node = WorldNode(context=probe.ctx), RopeNode(context=probe.ctx)
+        session = SimSession(load_level(find_level("default")), {})
+        world_node.attach(session)
+        rope_node.attach(session)
+        sent = {"markers": 0, "path": 0, "clock": 0}
+        for node, attr, key in ((world_node, "pub_markers", "markers"), (rope_node, "pub_path", "path"),
+                                (world_node, "pub_clock", "clock")):
+            pub = getattr(node, attr)
+            real = pub.publish
+            pub.publish = lambda msg, real=real, key=key: (sent.__setitem__(key, sent[key] + 1), real(msg))
+        session.set_paused(True)
+        for _ in range(20):
+            assert session.step_once().ok
+        assert sent == {"markers": 0, "path": 0, "clock": 20}
+        probe.listen("/markers", MarkerArray, LATCHED_QOS)
+        probe.listen("/rope/path", PathMsg)
+        assert probe.wait_for(lambda: world_node.pub_markers.get_subscription_count() > 0
+                              and rope_node.pub_path.get_subscription_count() > 0)
+        for _ in range(5):
+            session.step_once()
+        assert sent == {"markers": 5, "path": 5, "clock": 25}
+        world_node.destroy_node()
+        rope_node.destroy_node()
+    finally:
+        probe.close()
 
 
 # --- process lifecycle ----------------------------------------------------------------------------

@@ -43,38 +43,80 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(ros) -> int:
-    core = None
+    session = None
     try:
         with ros:
             from rope_sim.adapters.ros.rope_node import RopeNode
-            from rope_sim.adapters.ros.sim_core import SimCore, resolve_level
+            from rope_sim.adapters.ros.session import SimSession
+            from rope_sim.adapters.ros.sim_core import resolve_level
             from rope_sim.adapters.ros.world_node import WorldNode
             from rope_sim.core.params import ParamError
 
             try:
-                world_node = WorldNode()
-                ros.own(world_node)
-                rope_node = RopeNode()
-                ros.own(rope_node)
+                world_node = ros.own(WorldNode())
+                rope_node = ros.own(RopeNode())
                 values = {**world_node.initial, **rope_node.initial}
                 level = resolve_level(values["level"])
             except (ParamError, ValueError) as exc:
                 _log_error(str(exc))
                 return 2
-            ros.logger = world_node.get_logger()
-            core = SimCore(level, values, log=world_node.get_logger())
-            world_node.attach(core)
-            rope_node.attach(core)
-            target = core.start_recording()
-            world_node.get_logger().info(
-                f"level {level.path} ({level.width:g} x {level.height:g} m), physics "
-                f"{core.world.params['physics.rate']} Hz x real-time factor "
-                f"{core.ros['sim.real_time_factor']:g}" + (f", recording to {target}" if target else ""))
+            log = ros.logger = world_node.get_logger()
+            _start_warm_up(_warm_up_order(values["rope.type"]), log)  # before any fire can arrive
+            session = SimSession(level, values, log=log)
+            world_node.attach(session)
+            rope_node.attach(session)
+            target = session.start_recording()
+            pace = ("unpaced" if session.unpaced()
+                    else f"real-time factor {session.ros['sim.real_time_factor']:g}")
+            log.info(f"level {level.path} ({level.width:g} x {level.height:g} m), physics "
+                     f"{session.world.params['physics.rate']} Hz, {pace}"
+                     + (f", recording to {target}" if target else ""))
             ros.spin([world_node, rope_node])
     finally:
-        if core is not None:
-            core.close()  # finishes the recording
+        if session is not None:
+            session.close()  # finishes the recording
     return 0
+
+
+# --- kernel warm-up -------------------------------------------------------------------------------
+
+ROPE_KINDS = ("spring", "rigid", "straight")
+
+
+def _warm_up_order(first: str) -> list[str]:
+    """Every rope kind, the one the next fire will use first (any can be chosen live)."""
+    return [first] + [k for k in ROPE_KINDS if k != first]
+
+
+def _warm_up_kernels(kinds, log) -> None:
+    """Compile (or load from the cache) the compiled rope kernels of ``kinds`` off the step's
+    path, so the first fire of each kind does not stall the live sim. Does nothing while
+    ``rope_sim.core.ropes`` has no ``warm_up(kind) -> float`` (seconds taken)."""
+    try:
+        from rope_sim.core import ropes
+    except Exception as exc:  # never fatal: the sim runs, the first fire compiles instead
+        log.warning(f"kernel warm-up skipped: {type(exc).__name__}: {exc}")
+        return
+    warm_up = getattr(ropes, "warm_up", None)
+    if warm_up is None:
+        return
+    for kind in kinds:
+        try:
+            took = warm_up(kind)
+        except Exception as exc:
+            log.warning(f"kernel warm-up of {kind} failed: {type(exc).__name__}: {exc}")
+            continue
+        log.debug(f"kernels of the {kind} rope ready in {float(took):.2f} s")
+
+
+def _start_warm_up(kinds, log):
+    """Run :func:`_warm_up_kernels` in a daemon thread (an exit never waits for a compile)."""
+    import threading
+
+    thread = threading.Thread(target=_warm_up_kernels, args=(list(kinds), log), name="kernel_warm_up",
+                              daemon=True)
+    thread.start()
+    return thread
 
 
 if __name__ == "__main__":

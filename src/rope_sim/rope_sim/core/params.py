@@ -58,6 +58,8 @@ class ParamSpec:
     choices: tuple[str, ...] | None = None
 
     def range_text(self) -> str:
+        if self.type is bool:
+            return "true \\| false"
         if self.choices:
             return " \\| ".join(self.choices)
         if self.min is not None and self.max is not None:
@@ -66,6 +68,8 @@ class ParamSpec:
 
 
 def _fmt(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
     if isinstance(v, float):
         if v != 0 and (abs(v) >= 1e5 or abs(v) < 1e-3):
             return f"{v:.0e}"
@@ -131,14 +135,24 @@ PARAMS: tuple[ParamSpec, ...] = (
               "Tiled map to load: a path, or a file name in the package's levels/ folder.",
               applies="reset", scope="ros"),
     ParamSpec("sim.real_time_factor", _F, 1.0, "1",
-              "Simulated seconds per wall second the sim node aims for.", scope="ros", min=0.01, max=100.0),
+              "Simulated seconds per wall second the sim node aims for (ignored while sim.unpaced).",
+              scope="ros", min=0.01, max=100.0),
+    ParamSpec("sim.unpaced", bool, False, "",
+              "Step as fast as the machine allows, on sim time (every step published with /clock), "
+              "instead of pacing against the wall clock.", scope="ros"),
     ParamSpec("input.timeout", _F, 0.5, "s",
               "Input watchdog: held inputs from /cmd_vel or /joy are zeroed after this long without a message.",
               scope="ros", min=0.01, max=10.0),
-    ParamSpec("joy.axis_x", _I, 0, "index", "Joy axis for horizontal movement (+ = right).", scope="ros",
-              min=0, max=31),
-    ParamSpec("joy.axis_y", _I, 1, "index", "Joy axis for vertical aim and reel (+ = up).", scope="ros",
-              min=0, max=31),
+    ParamSpec("joy.axis_x", _I, 0, "index", "Joy axis for horizontal movement (scaled by joy.scale_x).",
+              scope="ros", min=0, max=31),
+    ParamSpec("joy.axis_y", _I, 1, "index", "Joy axis for vertical aim and reel (scaled by joy.scale_y).",
+              scope="ros", min=0, max=31),
+    ParamSpec("joy.scale_x", _F, -1.0, "1",
+              "Horizontal input per unit of joy.axis_x; -1 because the ROS joy driver reports left as +1.",
+              scope="ros", min=-10.0, max=10.0),
+    ParamSpec("joy.scale_y", _F, 1.0, "1",
+              "Vertical input (+ = aim up, reel in) per unit of joy.axis_y; the joy driver reports up as +1.",
+              scope="ros", min=-10.0, max=10.0),
     ParamSpec("joy.button_jump", _I, 0, "index", "Joy button that jumps.", scope="ros", min=0, max=31),
     ParamSpec("joy.button_fire", _I, 1, "index", "Joy button that fires the rope.", scope="ros", min=0, max=31),
     ParamSpec("joy.button_release", _I, 2, "index", "Joy button that releases the rope.", scope="ros",

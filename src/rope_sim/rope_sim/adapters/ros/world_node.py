@@ -1,4 +1,4 @@
-"""The physics node ``/world``: steps the shared World and publishes the scene.
+"""The physics node ``/world``: steps the shared simulation and publishes the scene.
 
 Parameters: every row of the parameter table with ``node == 'world'``. Interface (names relative
 to the node's namespace; ``/clock`` is absolute):
@@ -7,7 +7,8 @@ to the node's namespace; ``/clock`` is absolute):
 - services ``~/reset`` (std_srvs/Trigger), ``~/pause`` (std_srvs/SetBool), ``~/step`` (Trigger);
 - publishes ``/clock``, ``avatar/odom``, ``map`` (latched), ``markers``, ``diagnostics``, ``events``.
 
-See docs/readme/ros.md for types, units and frames.
+``markers`` is built and sent only while someone subscribes to it (the level part on a level
+change in any case, as it is latched). See docs/readme/ros.md for types, units and frames.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import messages as M
 from .params_bridge import ParamGuard, declare_from_table
+from .state_msgs import ClockBuilder, DynamicMarkersBuilder, OdometryBuilder
 
 __all__ = ["WorldNode", "LATCHED_QOS", "DIAGNOSTICS_PERIOD_S"]
 
@@ -41,15 +43,17 @@ class WorldNode(Node):
     def __init__(self, **kwargs):
         super().__init__("world", **kwargs)
         self.initial = declare_from_table(self, "world")  # ParamError on a bad override
-        self.core = None
+        self.session = None
         self._timer = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._clock_msg, self._odom_msg = ClockBuilder(), OdometryBuilder()
+        self._markers_msg = DynamicMarkersBuilder()
 
     # --- set-up ---------------------------------------------------------------------------------
-    def attach(self, core) -> None:
-        """Connect to the shared SimCore: parameters, topics, services, timers."""
-        self.core = core
-        guard = ParamGuard("world", lambda: core.current("world"), core.set_params)
+    def attach(self, session) -> None:
+        """Connect to the shared SimSession: parameters, topics, services, timers."""
+        self.session = session
+        guard = ParamGuard("world", lambda: session.current("world"), session.set_params)
         self.add_pre_set_parameters_callback(guard.pre_set)
         self.add_on_set_parameters_callback(guard.on_set)
 
@@ -69,68 +73,73 @@ class WorldNode(Node):
         self.create_service(SetBool, "~/pause", self._srv_pause)
         self.create_service(Trigger, "~/step", self._srv_step)
 
-        core.on_state.append(self._publish_state)
-        core.on_level.append(self._publish_level)
-        core.on_timing.append(self._make_timer)
+        session.on_state.append(self._publish_state)
+        session.on_level.append(self._publish_level)
+        session.on_timing.append(self._make_timer)
         self._make_timer()
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=self._steady)
         self._publish_level()
-        self._publish_state([])
+        self._publish_state([], force=True)  # latched: a later subscriber sees the start
 
     def _make_timer(self) -> None:
         if self._timer is not None:
             self.destroy_timer(self._timer)
         # Wall (steady) clock: the node publishes /clock itself, so it must never wait on it.
-        self._timer = self.create_timer(1.0 / self.core.tick_rate(), self._on_tick, clock=self._steady)
+        self._timer = self.create_timer(self.session.tick_period(), self._on_tick, clock=self._steady)
 
     # --- callbacks --------------------------------------------------------------------------------
     def _on_tick(self) -> None:
-        self.core.tick(time.monotonic())
+        self.session.tick(time.monotonic())
 
     def _on_cmd_vel(self, msg: Twist) -> None:
-        reason = self.core.on_cmd_vel(msg.linear.x, msg.linear.y, msg.linear.z, time.monotonic())
+        reason = self.session.on_cmd_vel(msg.linear.x, msg.linear.y, msg.linear.z, time.monotonic(),
+                                         angular_z=msg.angular.z)
         if reason:
             self.get_logger().warning(f"ignored /cmd_vel: {reason}", throttle_duration_sec=WARN_THROTTLE_S)
 
     def _on_joy(self, msg: Joy) -> None:
-        reason, done = self.core.on_joy(list(msg.axes), list(msg.buttons), time.monotonic())
+        reason, done = self.session.on_joy(msg.axes, msg.buttons, time.monotonic())
         if reason:
             self.get_logger().warning(f"ignored /joy: {reason}", throttle_duration_sec=WARN_THROTTLE_S)
         for text in done:
             self.get_logger().info(f"joy {text}")
 
     def _srv_reset(self, request, response):
-        rep = self.core.reset()
+        rep = self.session.reset()
         response.success, response.message = rep.ok, rep.message
         return response
 
     def _srv_pause(self, request, response):
-        rep = self.core.set_paused(bool(request.data))
+        rep = self.session.set_paused(bool(request.data))
         response.success, response.message = rep.ok, rep.message
         return response
 
     def _srv_step(self, request, response):
-        rep = self.core.step_once()
+        rep = self.session.step_once()
         response.success, response.message = rep.ok, rep.message
         return response
 
     def _on_diagnostics(self) -> None:
-        core = self.core
-        self.pub_diag.publish(M.diagnostics_msg(core.stats(), core.world.t, core.ros["sim.real_time_factor"]))
-        self.pub_level_markers.publish(self._level_markers)
+        s = self.session
+        self.pub_diag.publish(M.diagnostics_msg(s.stats(), s.world.t, s.ros["sim.real_time_factor"]))
+        if self.pub_level_markers.get_subscription_count():
+            self.pub_level_markers.publish(self._level_markers)
+            if s.paused:  # no steps publish the moving parts now; a new subscriber gets them here
+                self.pub_markers.publish(self._markers_msg.build(s.world, s.world.t))
 
     # --- publishing -------------------------------------------------------------------------------
     def _publish_level(self) -> None:
-        core = self.core
-        self.pub_map.publish(M.occupancy_grid_msg(core.level, core.world.t))
-        self._level_markers = M.level_markers_msg(core.level, core.world.t)
+        s = self.session
+        self.pub_map.publish(M.occupancy_grid_msg(s.level, s.world.t))
+        self._level_markers = M.level_markers_msg(s.level, s.world.t)
         self.pub_level_markers.publish(self._level_markers)
 
-    def _publish_state(self, events) -> None:
-        world = self.core.world
+    def _publish_state(self, events, force: bool = False) -> None:
+        world = self.session.world
         t = world.t
-        self.pub_clock.publish(M.clock_msg(t))
-        self.pub_odom.publish(M.odometry_msg(world, t))
-        self.pub_markers.publish(M.dynamic_markers_msg(world, t))
+        self.pub_clock.publish(self._clock_msg.build(t))
+        self.pub_odom.publish(self._odom_msg.build(world, t))
+        if force or self.pub_markers.get_subscription_count():
+            self.pub_markers.publish(self._markers_msg.build(world, t))
         for event in events:
             self.pub_events.publish(M.event_msg(event))
