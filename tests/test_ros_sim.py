@@ -23,7 +23,7 @@ from ros_probe import Probe as BaseProbe
 
 from rope_sim.adapters.ros import params_bridge as PB
 from rope_sim.adapters.ros.inputs import InputWatchdog, check_twist, joy_input, twist_input
-from rope_sim.adapters.ros.pacing import MAX_CATCHUP_STEPS
+from rope_sim.adapters.ros.pacing import MAX_CATCHUP_S, MAX_CATCHUP_STEPS
 from rope_sim.adapters.ros.session import SimSession
 from rope_sim.adapters.ros.sim_core import check_live_spec, check_record_path
 from rope_sim.core import params as P
@@ -206,9 +206,19 @@ def test_core_rate_changes_notify_the_timer():
     assert calls == [120.0, 200.0]
     assert core.world.dt == pytest.approx(0.01)
     core.set_params({"physics.rate": 1000, "sim.real_time_factor": 10.0})  # 10 000 steps/s wanted
-    assert core.tick_rate() == 500.0 and core.max_steps_per_tick() == 4 * 20
+    # The catch-up window is MAX_CATCHUP_S of wall time (was 4 ticks: changed on purpose, issue 14)
+    assert core.tick_rate() == 500.0 and core.max_steps_per_tick() == math.ceil(MAX_CATCHUP_S * 10_000)
     core.tick(200.0)
     assert core.tick(200.0 + 1.0 / 500.0) == 20  # each tick runs 20 steps
+
+
+def test_a_short_hiccup_costs_no_steps_at_a_high_rate():
+    core = _core(**{"physics.rate": 240})
+    core.tick(100.0)
+    assert core.tick(100.0 + 0.05) == 12  # 50 ms late at 240 Hz: caught up, not dropped
+    assert core.skipped_steps == 0
+    assert core.tick(100.0 + 0.05 + 1.0) == math.ceil(MAX_CATCHUP_S * 240)  # 1 s: dropped
+    assert core.skipped_steps > 200
 
 
 def test_core_set_params_level_rejection_changes_nothing():

@@ -2,9 +2,11 @@
 
 Paced: a wall-clock timer at ``physics.rate x sim.real_time_factor`` Hz (at most
 :data:`MAX_TIMER_HZ`) calls :meth:`Pacer.steps_due`, which keeps a step debt (wall time elapsed x
-step rate) and answers ``round(debt)`` steps, at most :data:`MAX_CATCHUP_STEPS` per tick (more,
-proportionally, above MAX_TIMER_HZ). Further behind, the backlog is dropped instead of caught up
-(no spiral of death); the achieved real-time factor in /diagnostics shows it.
+step rate) and answers ``round(debt)`` steps, at most :data:`MAX_CATCHUP_S` of steps per tick
+(at least :data:`MAX_CATCHUP_STEPS`, and that many ticks' worth above MAX_TIMER_HZ). Further
+behind, the backlog is dropped instead of caught up (no spiral of death); the achieved real-time
+factor in /diagnostics shows it. The window is wall time, not a step count, so a scheduling hiccup
+costs no steps at a high physics.rate either.
 
 Unpaced (``sim.unpaced``): each tick runs steps back to back for :data:`UNPACED_SLICE_S` of wall
 time, then yields to the executor so input, services and parameters are served between slices.
@@ -14,9 +16,10 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-__all__ = ["MAX_CATCHUP_STEPS", "MAX_TIMER_HZ", "UNPACED_SLICE_S", "UNPACED_TICK_S", "Pacer"]
+__all__ = ["MAX_CATCHUP_STEPS", "MAX_CATCHUP_S", "MAX_TIMER_HZ", "UNPACED_SLICE_S", "UNPACED_TICK_S", "Pacer"]
 
-MAX_CATCHUP_STEPS = 4  # most fixed steps one tick may run to catch up with the wall clock
+MAX_CATCHUP_STEPS = 4  # fewest fixed steps one tick may run to catch up with the wall clock
+MAX_CATCHUP_S = MAX_CATCHUP_STEPS / 60.0  # s of steps one tick may catch up (4 frames at 60 Hz)
 MAX_TIMER_HZ = 500.0  # above this the timer stays here and each tick runs several steps
 UNPACED_SLICE_S = 0.02  # s of wall time one unpaced tick steps before serving other callbacks
 UNPACED_TICK_S = 0.001  # s: timer period when unpaced (a tick is due again as soon as it returns)
@@ -44,7 +47,9 @@ class Pacer:
         return 1.0 / min(self.step_rate(), MAX_TIMER_HZ)
 
     def max_steps_per_tick(self) -> int:
-        return MAX_CATCHUP_STEPS * max(1, math.ceil(self.step_rate() / MAX_TIMER_HZ))
+        rate = self.step_rate()
+        per_tick = max(1, math.ceil(rate / MAX_TIMER_HZ))
+        return max(MAX_CATCHUP_STEPS * per_tick, math.ceil(MAX_CATCHUP_S * rate - 1e-9))
 
     def steps_due(self, now: float) -> int:
         """Fixed steps to run now, paced (updates the debt; drops a backlog beyond the cap)."""
