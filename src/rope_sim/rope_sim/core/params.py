@@ -151,7 +151,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               "Horizontal input per unit of joy.axis_x; -1 because the ROS joy driver reports left as +1.",
               scope="ros", min=-10.0, max=10.0),
     ParamSpec("joy.scale_y", _F, 1.0, "1",
-              "Vertical input (+ = aim up, reel in) per unit of joy.axis_y; the joy driver reports up as +1.",
+              "Vertical input (+ = aim up, pay out) per unit of joy.axis_y; the joy driver reports up as +1.",
               scope="ros", min=-10.0, max=10.0),
     ParamSpec("joy.button_jump", _I, 0, "index", "Joy button that jumps.", scope="ros", min=0, max=31),
     ParamSpec("joy.button_fire", _I, 1, "index", "Joy button that fires the rope.", scope="ros", min=0, max=31),

@@ -1,7 +1,7 @@
 """Input mapping of the ``sim`` node: /cmd_vel and /joy to the avatar's held input (no rclpy).
 
 The avatar takes (move_x, move_y, jump): move_x walks or steers (+ = right), move_y aims and reels
-(+ = up, reel in), both in -1..1. Both topics feed an :class:`InputWatchdog`, which zeroes a
+(+ = up, pay out), both in -1..1. Both topics feed an :class:`InputWatchdog`, which zeroes a
 source silent for ``input.timeout`` s and adds the fresh ones.
 
 /cmd_vel (geometry_msgs/Twist), chosen so both our teleop and ``teleop_twist_keyboard`` at its
