@@ -781,9 +781,14 @@ def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_doma
         stamps = [m.clock.sec * 10**9 + m.clock.nanosec for m in clock]
         assert len(stamps) > 100, log_path.read_text(errors="replace")
         sim_s = (stamps[-1] - stamps[0]) * 1e-9
+        print(f"\nunpaced: {sim_s:.1f} s of sim time in {wall:.1f} s of wall, {len(stamps)} steps received")
         assert sim_s > 2.0 * wall, (sim_s, wall)  # faster than real time
         steps = np.diff(np.array(stamps)) * 1e-9 * 60.0
-        assert np.all(np.abs(steps - 1.0) < 1e-6), steps[np.abs(steps - 1.0) >= 1e-6][:10]  # every step
+        assert np.all(np.abs(steps - np.round(steps)) < 1e-6) and np.all(steps >= 1.0 - 1e-6)  # on the grid
+        # One /clock per step, not one per slice of steps: most arrive one step apart. (A reader
+        # on a loaded machine can miss some: DDS drops what its buffers cannot hold, and the sim
+        # never waits for a reader. That every step is handed to DDS is tested in-process below.)
+        assert np.median(steps) == pytest.approx(1.0), np.unique(np.round(steps), return_counts=True)
         # Input and services are still served between slices.
         odom = probe.listen("/avatar/odom", Odometry, deep, key="deep_odom")
         assert probe.trigger("/world/reset").success
@@ -802,8 +807,9 @@ def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_doma
 
 
 @pytest.mark.ros
-def test_heavy_topics_are_built_only_while_someone_subscribes(ros_domain_id):
-    """/markers and /rope/path are sent only with a subscriber; /clock and /avatar/odom always."""
+def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
+    """/markers, /rope/path, /avatar/odom are sent only with a subscriber; /clock always."""
+    from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
     from visualization_msgs.msg import MarkerArray
 
@@ -816,23 +822,29 @@ def test_heavy_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         session = SimSession(load_level(find_level("default")), {})
         world_node.attach(session)
         rope_node.attach(session)
-        sent = {"markers": 0, "path": 0, "clock": 0}
+        sent = {"markers": 0, "path": 0, "odom": 0, "clock": 0}
         for node, attr, key in ((world_node, "pub_markers", "markers"), (rope_node, "pub_path", "path"),
-                                (world_node, "pub_clock", "clock")):
+                                (world_node, "pub_odom", "odom"), (world_node, "pub_clock", "clock")):
             pub = getattr(node, attr)
             real = pub.publish
             pub.publish = lambda msg, real=real, key=key: (sent.__setitem__(key, sent[key] + 1), real(msg))
         session.set_paused(True)
         for _ in range(20):
             assert session.step_once().ok
-        assert sent == {"markers": 0, "path": 0, "clock": 20}
+        assert sent == {"markers": 0, "path": 0, "odom": 0, "clock": 20}
         probe.listen("/markers", MarkerArray, LATCHED_QOS)
         probe.listen("/rope/path", PathMsg)
+        probe.listen("/avatar/odom", Odometry)
         assert probe.wait_for(lambda: world_node.pub_markers.get_subscription_count() > 0
-                              and rope_node.pub_path.get_subscription_count() > 0)
+                              and rope_node.pub_path.get_subscription_count() > 0
+                              and world_node.pub_odom.get_subscription_count() > 0)
         for _ in range(5):
             session.step_once()
-        assert sent == {"markers": 5, "path": 5, "clock": 25}
+        assert sent == {"markers": 5, "path": 5, "odom": 5, "clock": 25}
+        session.set_params({"sim.unpaced": True})
+        session.set_paused(False)
+        before, n = dict(sent), session.tick()  # one unpaced slice: many steps, each one published
+        assert n > 1 and {k: sent[k] - before[k] for k in sent} == {"markers": n, "path": n, "odom": n, "clock": n}
         world_node.destroy_node()
         rope_node.destroy_node()
     finally:

@@ -6,8 +6,8 @@ this node publishes after every step the /world node runs.
 
 - parameters: every row of the parameter table with ``node == 'rope'`` (``rope.*``);
 - services ``~/fire``, ``~/release`` (std_srvs/Trigger);
-- publishes ``~/path`` (nav_msgs/Path, only while someone subscribes), ``~/length``,
-  ``~/rest_length``, ``~/tension`` (std_msgs/Float64).
+- publishes ``~/path`` (nav_msgs/Path), ``~/length``, ``~/rest_length``, ``~/tension``
+  (std_msgs/Float64), each only while someone subscribes.
 """
 from __future__ import annotations
 
@@ -60,10 +60,13 @@ class RopeNode(Node):
         return response
 
     def _publish_state(self, events) -> None:
+        # Only to matched subscribers (volatile topics: nobody misses anything by it).
         world = self.session.world
         if self.pub_path.get_subscription_count():
             self.pub_path.publish(self._path_msg.build(world, world.t))
         length, rest, tension = M.rope_scalars(world)
-        self.pub_length.publish(self._length_msg.build(length))
-        self.pub_rest.publish(self._rest_msg.build(rest))
-        self.pub_tension.publish(self._tension_msg.build(tension if math.isfinite(tension) else math.nan))
+        for pub, msg, value in ((self.pub_length, self._length_msg, length), (self.pub_rest, self._rest_msg, rest),
+                                (self.pub_tension, self._tension_msg,
+                                 tension if math.isfinite(tension) else math.nan)):
+            if pub.get_subscription_count():
+                pub.publish(msg.build(value))

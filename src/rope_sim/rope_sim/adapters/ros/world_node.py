@@ -7,8 +7,8 @@ to the node's namespace; ``/clock`` is absolute):
 - services ``~/reset`` (std_srvs/Trigger), ``~/pause`` (std_srvs/SetBool), ``~/step`` (Trigger);
 - publishes ``/clock``, ``avatar/odom``, ``map`` (latched), ``markers``, ``diagnostics``, ``events``.
 
-``markers`` is built and sent only while someone subscribes to it (the level part on a level
-change in any case, as it is latched). See docs/readme/ros.md for types, units and frames.
+Per-step topics but ``/clock`` are built and sent only while someone subscribes (the level
+markers and ``map`` on a level change in any case, as they are latched). See docs/readme/ros.md for types, units and frames.
 """
 from __future__ import annotations
 
@@ -30,11 +30,14 @@ from . import messages as M
 from .params_bridge import ParamGuard, declare_from_table
 from .state_msgs import ClockBuilder, DynamicMarkersBuilder, OdometryBuilder
 
-__all__ = ["WorldNode", "LATCHED_QOS", "DIAGNOSTICS_PERIOD_S"]
+__all__ = ["WorldNode", "LATCHED_QOS", "STEP_QOS_DEPTH", "DIAGNOSTICS_PERIOD_S"]
 
 #: Transient-local, reliable, depth 1: a late subscriber (with the same durability) gets the last.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: /clock and avatar/odom keep this many unacknowledged steps for a reader that lags (reliable): an
+#: unpaced sim runs thousands of steps a second, and a trainer wants every one of them.
+STEP_QOS_DEPTH = 1000
 DIAGNOSTICS_PERIOD_S = 1.0  # s (wall) between /diagnostics messages and level-marker refreshes
 WARN_THROTTLE_S = 2.0  # s between repeated warnings about ignored input
 
@@ -57,8 +60,8 @@ class WorldNode(Node):
         self.add_pre_set_parameters_callback(guard.pre_set)
         self.add_on_set_parameters_callback(guard.on_set)
 
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
-        self.pub_odom = self.create_publisher(Odometry, "avatar/odom", 10)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", STEP_QOS_DEPTH)
+        self.pub_odom = self.create_publisher(Odometry, "avatar/odom", STEP_QOS_DEPTH)
         self.pub_map = self.create_publisher(OccupancyGrid, "map", LATCHED_QOS)
         # Two writers on /markers, both latched: the level (CUBE_LIST, sent at start, on a level
         # change and refreshed each second for volatile subscribers) and the moving parts.
@@ -135,11 +138,15 @@ class WorldNode(Node):
         self.pub_level_markers.publish(self._level_markers)
 
     def _publish_state(self, events, force: bool = False) -> None:
+        # /clock always (it is the sim's heartbeat). The rest only to matched subscribers: for a
+        # volatile topic that loses nobody anything, as no late subscriber gets earlier messages.
         world = self.session.world
         t = world.t
         self.pub_clock.publish(self._clock_msg.build(t))
-        self.pub_odom.publish(self._odom_msg.build(world, t))
+        if self.pub_odom.get_subscription_count():
+            self.pub_odom.publish(self._odom_msg.build(world, t))
         if force or self.pub_markers.get_subscription_count():
             self.pub_markers.publish(self._markers_msg.build(world, t))
-        for event in events:
-            self.pub_events.publish(M.event_msg(event))
+        if events and self.pub_events.get_subscription_count():
+            for event in events:
+                self.pub_events.publish(M.event_msg(event))
