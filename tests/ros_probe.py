@@ -1,10 +1,9 @@
-"""The test side of the DDS tests: the sim as a subprocess, and an rclpy probe node.
+"""The test side of the DDS tests: the sim as a subprocess (:class:`RunningSim`), and one rclpy
+probe node (:class:`Probe`).
 
-Shared by tests/test_ros_sim.py and tests/test_load_faults.py (and, through the latter,
-tests/test_fuzz.py), which add what each needs to ``Probe`` (cmd_vel repeats and the parameter
-client there; raw parameter services and diagnostics here). Every process runs on loopback
-(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on its own ROS_DOMAIN_ID. The probe is spun only
-inside its waits, on a SingleThreadedExecutor.
+Shared by tests/test_ros_sim.py, tests/test_load_faults.py and tests/test_fuzz.py. Every process
+runs on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on its own ROS_DOMAIN_ID. The probe is
+spun only inside its waits, on a SingleThreadedExecutor.
 """
 from __future__ import annotations
 
@@ -59,10 +58,20 @@ def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 15.0):
     return proc.returncode
 
 
-class Probe:
-    """A test-side rclpy node on its own context and domain, spun only inside its waits."""
+def read(path: Path) -> str:
+    return Path(path).read_text(errors="replace")
 
-    spin_step = 0.05  # s: longest single spin inside a wait
+
+def clock_s(msg) -> float:
+    return msg.clock.sec + msg.clock.nanosec * 1e-9
+
+
+class Probe:
+    """A test-side rclpy node on its own context and domain, spun only inside its waits: topics,
+    a repeating /cmd_vel, services, parameters (as ``ros2 param`` sets them, and raw requests
+    with any ParameterValue) and /diagnostics."""
+
+    spin_step = 0.02  # s: longest single spin inside a wait
 
     def __init__(self, domain: int, name: str = "test_probe"):
         import rclpy
@@ -77,7 +86,9 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.msgs = defaultdict(list)
-        self._subs, self._pubs, self._clients = {}, {}, {}
+        self._subs, self._pubs, self._clients, self._param_clients = {}, {}, {}, {}
+        self._cmd = self._cmd_pub = None
+        self._holding = False
 
     # topics
     def listen(self, topic: str, msg_type, qos=10, key=None) -> list:
@@ -132,7 +143,107 @@ class Probe:
 
         return self.call(Trigger, name)
 
+    # /cmd_vel held like a teleop does
+    def hold(self, x=0.0, y=0.0, z=0.0, az=0.0) -> None:
+        """Publish this /cmd_vel (linear x, y, z, angular z) at 20 Hz while spinning (a zero one
+        stops the repeats)."""
+        from geometry_msgs.msg import Twist
+
+        if self._cmd_pub is None:
+            self._cmd = Twist()
+            self._cmd_pub = self.node.create_publisher(Twist, "/cmd_vel", 10)
+            self.node.create_timer(0.05, self._send_cmd)
+        self._cmd.linear.x, self._cmd.linear.y, self._cmd.linear.z = float(x), float(y), float(z)
+        self._cmd.angular.z = float(az)
+        self._holding = (x, y, z, az) != (0.0, 0.0, 0.0, 0.0)
+        self._cmd_pub.publish(self._cmd)
+
+    def _send_cmd(self) -> None:
+        if self._holding:
+            self._cmd_pub.publish(self._cmd)
+
+    # parameters (the services `ros2 param` uses)
+    def params(self, node_name: str):
+        from rclpy.parameter_client import AsyncParameterClient
+
+        client = self._param_clients.get(node_name)
+        if client is None:
+            client = self._param_clients[node_name] = AsyncParameterClient(self.node, node_name)
+            assert self.wait_for(client.services_are_ready), f"parameter services of {node_name}"
+        return client
+
+    def get(self, node_name: str, *names: str) -> list:
+        from rclpy.parameter import parameter_value_to_python
+
+        res = self.complete(self.params(node_name).get_parameters(list(names)))
+        return [parameter_value_to_python(v) for v in res.values]
+
+    def set(self, node_name: str, **values):
+        """``set("rope", rope__type="rigid")``: ``__`` stands for the dot of the name."""
+        from rclpy.parameter import Parameter
+
+        params = [Parameter(k.replace("__", "."), value=v) for k, v in values.items()]
+        return self.complete(self.params(node_name).set_parameters(params)).results
+
+    def set_raw(self, node: str, param_msgs: list) -> list:
+        """A SetParameters request of rcl_interfaces/Parameter messages as given (any type byte)."""
+        from rcl_interfaces.srv import SetParameters
+
+        return self.call(SetParameters, f"/{node}/set_parameters", SetParameters.Request(parameters=param_msgs)).results
+
+    def diagnostics(self, timeout: float = WAIT) -> dict:
+        """The key/values of the next /diagnostics message."""
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        diags = self.listen("/diagnostics", DiagnosticArray)
+        assert self.wait_for(lambda: len(diags) > 0, timeout), "no /diagnostics"
+        return {kv.key: kv.value for kv in diags[-1].status[0].values}
+
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.ctx)
+
+
+def wait_running(probe: Probe, proc: subprocess.Popen, log_path: Path, n: int = 3) -> None:
+    """Wait until the sim publishes /clock (fails with its log when it exited or stays silent)."""
+    from rosgraph_msgs.msg import Clock
+
+    clock = probe.listen("/clock", Clock)
+    ok = probe.wait_for(lambda: len(clock) > n or proc.poll() is not None, 30.0)
+    assert proc.poll() is None, f"sim exited ({proc.returncode}):\n{read(log_path)}"
+    assert ok, f"no /clock from the sim:\n{read(log_path)}"
+
+
+def clock_advances(probe: Probe, seconds: float = 0.5) -> tuple[float, float]:
+    """(sim seconds, wall seconds) of /clock over about ``seconds`` of wall time."""
+    from rosgraph_msgs.msg import Clock
+
+    clock = probe.listen("/clock", Clock)
+    assert probe.wait_for(lambda: len(clock) > 0)
+    t0, w0 = clock_s(clock[-1]), time.monotonic()
+    probe.spin_for(seconds)
+    assert probe.wait_for(lambda: clock_s(clock[-1]) > t0), "/clock does not advance"
+    return clock_s(clock[-1]) - t0, time.monotonic() - w0
+
+
+class RunningSim:
+    """A sim subprocess (``ros_args`` after ``--ros-args``) with a probe on its own domain."""
+
+    def __init__(self, tmp: Path, *ros_args: str, name: str = "sim", domain: int | None = None):
+        self.domain = next_domain() if domain is None else domain
+        self.log_path = Path(tmp) / f"{name}.log"
+        self.proc = start_sim(self.domain, self.log_path, *ros_args)
+        self.probe = Probe(self.domain)
+        try:
+            wait_running(self.probe, self.proc, self.log_path)
+        except BaseException:
+            self.close()
+            raise
+
+    def log(self) -> str:
+        return read(self.log_path)
+
+    def close(self, sig=signal.SIGINT):
+        self.probe.close()
+        return stop(self.proc, sig)

@@ -16,8 +16,8 @@
 The measured numbers are printed (``pytest -s``) and summarised in docs/readme/reliability.md.
 Every loop is bounded and stops by itself; everything stays on 127.0.0.1.
 
-The small ROS harness at the top (``start_sim``, ``stop``, ``Probe``) is also used by
-tests/test_fuzz.py.
+The ROS harness is tests/ros_probe.py (also used by tests/test_fuzz.py, which imports it through
+this module).
 """
 from __future__ import annotations
 
@@ -35,96 +35,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_probe import REPO, next_domain, sim_env, start_sim, stop  # noqa: F401 (REPO: test_fuzz)
-from ros_probe import Probe as BaseProbe
+from ros_probe import (REPO, Probe, RunningSim, clock_advances, clock_s, next_domain, read,  # noqa: F401
+                       sim_env, start_sim, stop, wait_running)  # (REPO, RunningSim, ...: test_fuzz)
 
 WAIT = 20.0  # s: bounds every wait (only how long a failure takes; nothing asserts on it)
-
-
-# =================================================================================================
-# ROS harness (shared with test_fuzz.py)
-# =================================================================================================
-
-def read(path: Path) -> str:
-    return path.read_text(errors="replace")
-
-
-def clock_s(msg) -> float:
-    return msg.clock.sec + msg.clock.nanosec * 1e-9
-
-
-class Probe(BaseProbe):
-    """The shared probe, plus the raw parameter services (any ParameterValue, a wrong type too)
-    and the diagnostics."""
-
-    spin_step = 0.02
-
-    def __init__(self, domain: int):
-        super().__init__(domain, "reliability_probe")
-
-    def set_raw(self, node: str, param_msgs: list) -> list:
-        from rcl_interfaces.srv import SetParameters
-
-        return self.call(SetParameters, f"/{node}/set_parameters", SetParameters.Request(parameters=param_msgs)).results
-
-    def get(self, node: str, *names: str) -> list:
-        from rcl_interfaces.srv import GetParameters
-        from rclpy.parameter import parameter_value_to_python
-
-        res = self.call(GetParameters, f"/{node}/get_parameters", GetParameters.Request(names=list(names)))
-        return [parameter_value_to_python(v) for v in res.values]
-
-    def diagnostics(self, timeout: float = WAIT) -> dict:
-        """The key/values of the next /diagnostics message."""
-        from diagnostic_msgs.msg import DiagnosticArray
-
-        diags = self.listen("/diagnostics", DiagnosticArray)
-        assert self.wait_for(lambda: len(diags) > 0, timeout), "no /diagnostics"
-        return {kv.key: kv.value for kv in diags[-1].status[0].values}
-
-
-def wait_running(probe: Probe, proc: subprocess.Popen, log_path: Path, n: int = 3) -> None:
-    """Wait until the sim publishes /clock (fails with its log when it exited or stays silent)."""
-    from rosgraph_msgs.msg import Clock
-
-    clock = probe.listen("/clock", Clock)
-    ok = probe.wait_for(lambda: len(clock) > n or proc.poll() is not None, 30.0)
-    assert proc.poll() is None, f"sim exited ({proc.returncode}):\n{read(log_path)}"
-    assert ok, f"no /clock from the sim:\n{read(log_path)}"
-
-
-def clock_advances(probe: Probe, seconds: float = 0.5) -> tuple[float, float]:
-    """(sim seconds, wall seconds) of /clock over about ``seconds`` of wall time."""
-    from rosgraph_msgs.msg import Clock
-
-    clock = probe.listen("/clock", Clock)
-    assert probe.wait_for(lambda: len(clock) > 0)
-    t0, w0 = clock_s(clock[-1]), time.monotonic()
-    probe.spin_for(seconds)
-    assert probe.wait_for(lambda: clock_s(clock[-1]) > t0), "/clock does not advance"
-    return clock_s(clock[-1]) - t0, time.monotonic() - w0
-
-
-class RunningSim:
-    """A sim subprocess with a probe on its domain."""
-
-    def __init__(self, tmp: Path, *ros_args: str, name: str = "sim"):
-        self.domain = next_domain()
-        self.log_path = tmp / f"{name}.log"
-        self.proc = start_sim(self.domain, self.log_path, *ros_args)
-        self.probe = Probe(self.domain)
-        try:
-            wait_running(self.probe, self.proc, self.log_path)
-        except BaseException:
-            self.close()
-            raise
-
-    def log(self) -> str:
-        return read(self.log_path)
-
-    def close(self, sig=signal.SIGINT):
-        self.probe.close()
-        return stop(self.proc, sig)
 
 
 # =================================================================================================
@@ -471,15 +385,30 @@ def test_sigint_sigterm_at_random_moments_while_running(tmp_path):
     print("\nSIGNALS while running:", outcomes)
 
 
+def _signals_held(pid: int) -> bool:
+    """True once the process blocks SIGINT (``SigBlk`` in /proc/PID/status, a hex mask)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    blocked = next((int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigBlk:")), 0)
+    return bool(blocked & (1 << (signal.SIGINT - 1)))
+
+
 @pytest.mark.ros
 def test_signal_during_startup_exits_without_traceback(tmp_path):
     """During imports and node construction too (this found a KeyboardInterrupt traceback and exit 1
-    in sim.py before its start-up was wrapped; fixed by the sim's owner during issue 7)."""
+    in sim.py before its start-up was wrapped; fixed by the sim's owner during issue 7). The delay
+    counts from the sim's first statement (when it holds the signals): a signal before that lands
+    in Python's own start-up (site, runpy), which no program can handle."""
     outcomes = []
     for i, (sig, delay) in enumerate([(signal.SIGINT, 0.1), (signal.SIGINT, 0.3), (signal.SIGTERM, 0.1),
-                                      (signal.SIGINT, 0.6), (signal.SIGTERM, 0.4)]):
+                                      (signal.SIGINT, 0.6), (signal.SIGTERM, 0.4), (signal.SIGINT, 0.0)]):
         log_path = tmp_path / f"sim{i}.log"
         proc = start_sim(next_domain(), log_path)
+        end = time.monotonic() + WAIT
+        while not _signals_held(proc.pid) and proc.poll() is None and time.monotonic() < end:
+            time.sleep(0.002)
         time.sleep(delay)
         code = stop(proc, sig)
         log = read(log_path)

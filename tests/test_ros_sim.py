@@ -13,13 +13,11 @@ import json
 import math
 import re
 import signal
-import subprocess
-from pathlib import Path
+import time
 
 import numpy as np
 import pytest
-from ros_probe import REPO, next_domain, start_sim, stop
-from ros_probe import Probe as BaseProbe
+from ros_probe import REPO, Probe, RunningSim, start_sim, stop, wait_running
 
 from rope_sim.adapters.ros import params_bridge as PB
 from rope_sim.adapters.ros.inputs import InputWatchdog, check_twist, joy_input, twist_input
@@ -369,90 +367,20 @@ def test_state_builders_reuse_messages_and_match_fresh_ones():
 
 
 
-class Probe(BaseProbe):
-    """The shared probe, plus a repeating /cmd_vel and the parameter client ``ros2 param`` uses."""
-
-    def __init__(self, domain: int):
-        super().__init__(domain, "test_probe")
-        from geometry_msgs.msg import Twist
-
-        self._param_clients = {}
-        self._cmd = Twist()
-        self._cmd_pub = self.node.create_publisher(Twist, "/cmd_vel", 10)
-        self._holding = False
-        self.node.create_timer(0.05, self._send_cmd)
-
-    def hold(self, x=0.0, y=0.0, z=0.0, az=0.0) -> None:
-        """Publish this /cmd_vel (linear x, y, z, angular z) at 20 Hz while spinning (a zero one
-        stops the repeats)."""
-        self._cmd.linear.x, self._cmd.linear.y, self._cmd.linear.z = float(x), float(y), float(z)
-        self._cmd.angular.z = float(az)
-        self._holding = (x, y, z, az) != (0.0, 0.0, 0.0, 0.0)
-        self._cmd_pub.publish(self._cmd)
-
-    def _send_cmd(self) -> None:
-        if self._holding:
-            self._cmd_pub.publish(self._cmd)
-
-    # parameters (the services `ros2 param` uses)
-    def params(self, node_name: str):
-        from rclpy.parameter_client import AsyncParameterClient
-
-        client = self._param_clients.get(node_name)
-        if client is None:
-            client = self._param_clients[node_name] = AsyncParameterClient(self.node, node_name)
-            assert self.wait_for(client.services_are_ready), f"parameter services of {node_name}"
-        return client
-
-    def get(self, node_name: str, *names: str) -> list:
-        from rclpy.parameter import parameter_value_to_python
-
-        res = self.complete(self.params(node_name).get_parameters(list(names)))
-        return [parameter_value_to_python(v) for v in res.values]
-
-    def set(self, node_name: str, **values):
-        from rclpy.parameter import Parameter
-
-        params = [Parameter(k.replace("__", "."), value=v) for k, v in values.items()]
-        return self.complete(self.params(node_name).set_parameters(params)).results
-
-
-class Sim:
-    def __init__(self, proc, probe: Probe, log_path: Path):
-        self.proc, self.probe, self.log_path = proc, probe, log_path
-
-    def log(self) -> str:
-        return self.log_path.read_text(errors="replace")
-
-
-def _wait_running(probe: Probe, proc: subprocess.Popen, log_path: Path) -> None:
-    from rosgraph_msgs.msg import Clock
-
-    clock = probe.listen("/clock", Clock)
-    ok = probe.wait_for(lambda: len(clock) > 3 or proc.poll() is not None, 30.0)
-    assert proc.poll() is None, f"sim exited ({proc.returncode}):\n{log_path.read_text(errors='replace')}"
-    assert ok, f"no /clock from the sim:\n{log_path.read_text(errors='replace')}"
-
-
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory):
-    domain = next_domain()
-    log_path = tmp_path_factory.mktemp("sim") / "sim.log"
-    proc = start_sim(domain, log_path, "--params-file", str(CONFIG), "-p", "input.timeout:=1.0")
-    probe = Probe(domain)
+    s = RunningSim(tmp_path_factory.mktemp("sim"), "--params-file", str(CONFIG), "-p", "input.timeout:=1.0")
     try:
-        _wait_running(probe, proc, log_path)
-        yield Sim(proc, probe, log_path)
+        yield s
     finally:
-        probe.close()
-        stop(proc)
+        s.close()
 
 
 def _clock_t(msg) -> float:
     return msg.clock.sec + msg.clock.nanosec * 1e-9
 
 
-def _reset(sim: Sim) -> None:
+def _reset(sim: RunningSim) -> None:
     from nav_msgs.msg import Odometry
 
     p = sim.probe
@@ -463,7 +391,7 @@ def _reset(sim: Sim) -> None:
     assert p.wait_for(lambda: len(odom) > 20)  # settled on the floor at the spawn
 
 
-def _odom_xy(sim: Sim):
+def _odom_xy(sim: RunningSim):
     from nav_msgs.msg import Odometry
 
     odom = sim.probe.listen("/avatar/odom", Odometry)
@@ -766,13 +694,11 @@ def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_doma
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
-    import time
-
     log_path = tmp_path / "sim.log"
     proc = start_sim(ros_domain_id, log_path, "-p", "sim.unpaced:=true", "-p", "physics.rate:=60")
     probe = Probe(ros_domain_id)
     try:
-        _wait_running(probe, proc, log_path)
+        wait_running(probe, proc, log_path)
         deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         clock = probe.listen("/clock", Clock, deep, key="deep_clock")
         w0 = time.monotonic()
@@ -851,6 +777,40 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         probe.close()
 
 
+@pytest.mark.ros
+@pytest.mark.parametrize("kind", ["events", "single"])
+def test_ros_process_spins_in_the_background_and_shuts_down_in_order(ros_domain_id, kind):
+    """spin.RosProcess: a background spin thread is joined before rclpy.shutdown, the nodes are
+    destroyed, and the signal handlers and mask are as before."""
+    import threading
+
+    import rclpy
+
+    from rope_sim.adapters.ros import spin
+
+    before_handler = signal.getsignal(signal.SIGINT)
+    before_mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    ticks = []
+    with spin.RosProcess(["test"]) as ros:
+        assert signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # held until spinning
+        node = rclpy.create_node(f"spin_test_{kind}")
+        node.create_timer(0.01, lambda: ticks.append(threading.current_thread().name))
+        ros.start(node, executor=spin.make_executor(kind))
+        assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+        end = time.monotonic() + WAIT
+        while len(ticks) < 5 and time.monotonic() < end:
+            time.sleep(0.01)
+        assert not ros.stopping
+        ros.request_stop()
+        thread = ros._thread
+    assert ros.stopping and not thread.is_alive() and not rclpy.ok()
+    assert len(ticks) >= 5 and set(ticks) == {"ros_spin"}  # callbacks ran on the spin thread
+    assert signal.getsignal(signal.SIGINT) is before_handler
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == before_mask
+    with pytest.raises(ValueError, match="unknown executor"):
+        spin.make_executor("fast")
+
+
 # --- process lifecycle ----------------------------------------------------------------------------
 
 @pytest.mark.ros
@@ -860,7 +820,7 @@ def test_signal_stops_cleanly_and_unwritable_record_path_is_reported(sig, ros_do
     proc = start_sim(ros_domain_id, log_path, "-p", f"record.path:={tmp_path}/missing/dir/x.rrd")
     probe = Probe(ros_domain_id)
     try:
-        _wait_running(probe, proc, log_path)
+        wait_running(probe, proc, log_path)
     finally:
         probe.close()
     code = stop(proc, sig)
@@ -888,7 +848,7 @@ def test_record_path_writes_a_recording_with_the_fire(ros_domain_id, tmp_path):
     proc = start_sim(ros_domain_id, log_path, "-p", f"record.path:={rrd}")
     probe = Probe(ros_domain_id)
     try:
-        _wait_running(probe, proc, log_path)
+        wait_running(probe, proc, log_path)
         probe.hold(y=1.0)
         probe.spin_for(0.3)
         res = probe.trigger("/rope/fire")

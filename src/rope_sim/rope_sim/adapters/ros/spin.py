@@ -65,11 +65,16 @@ class RosProcess:
 
     ``args`` are passed to ``rclpy.init`` (``--ros-args`` ...). ``logger`` (optional) reports
     malformed requests that made rclpy raise inside a callback; they are dropped, never fatal.
+    ``signals`` are the ones that stop the process (a terminal teleop adds SIGHUP); ``signum``
+    holds the one that did. A main thread with its own loop (``start()``) sees them through
+    ``stopping`` after its next wait: wait at most SPIN_STEP_S, or wake on ``signal.set_wakeup_fd``.
     """
 
-    def __init__(self, args: list[str] | None = None, *, logger=None):
+    def __init__(self, args: list[str] | None = None, *, logger=None,
+                 signals: tuple = STOP_SIGNALS):
         self.args = args
         self.logger = logger
+        self.signals = tuple(signals)
         self.signum: int | None = None
         self._stop = threading.Event()
         self._nodes: list = []
@@ -79,11 +84,11 @@ class RosProcess:
         # Held from construction: create the RosProcess first thing in main(), before the heavy
         # imports, and a signal during start-up waits for spin() instead of leaving a traceback.
         # Threads started from now on (DDS, rclpy) inherit the mask.
-        self._old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        self._old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, self.signals)
 
     # --- lifetime -------------------------------------------------------------------------------
     def __enter__(self) -> "RosProcess":
-        for signum in STOP_SIGNALS:
+        for signum in self.signals:
             self._old_handlers[signum] = signal.signal(signum, self._on_signal)
         import rclpy
         from rclpy.signals import SignalHandlerOptions
@@ -95,7 +100,7 @@ class RosProcess:
         import rclpy
         from rclpy.executors import ExternalShutdownException
 
-        signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)  # a second Ctrl-C waits too
+        signal.pthread_sigmask(signal.SIG_BLOCK, self.signals)  # a second Ctrl-C waits too
         self._stop.set()
         try:
             if self._thread is not None:
@@ -109,7 +114,7 @@ class RosProcess:
             for signum, handler in self._old_handlers.items():
                 signal.signal(signum, handler)
             self._old_handlers.clear()
-            if not (signal.sigpending() & set(STOP_SIGNALS)):  # a pending signal dies with us
+            if not (signal.sigpending() & set(self.signals)):  # a pending signal dies with us
                 signal.pthread_sigmask(signal.SIG_SETMASK, self._old_mask)
         if exc_type in (KeyboardInterrupt, ExternalShutdownException):
             return True
@@ -149,7 +154,7 @@ class RosProcess:
     def spin(self, node_or_nodes, *, executor=None) -> None:
         """Spin on this thread until a signal, request_stop() or rclpy.shutdown()."""
         self._add(node_or_nodes, executor)
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)  # a pending signal lands here
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, self.signals)  # a pending signal lands here
         self._loop()
 
     def start(self, node_or_nodes, *, executor=None) -> None:
@@ -157,9 +162,15 @@ class RosProcess:
         self._add(node_or_nodes, executor)
         self._thread = threading.Thread(target=self._loop, name="ros_spin", daemon=True)
         self._thread.start()
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, self.signals)
 
     def _loop(self) -> None:
+        try:
+            self._spin_until_stopped()
+        finally:
+            self._stop.set()  # however the loop ended, a main thread polling ``stopping`` ends too
+
+    def _spin_until_stopped(self) -> None:
         import rclpy
 
         executor = self._executor
