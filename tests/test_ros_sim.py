@@ -240,6 +240,52 @@ def test_record_settings_checks(tmp_path):
     assert check_live_spec("yes") is not None
 
 
+def test_step_stats_report_cpu_share_and_real_time_factor():
+    from rope_sim.adapters.ros.step_stats import StepStats
+
+    cpu = [10.0]
+    stats = StepStats(now=100.0, sim_t=0.0, cpu=lambda: cpu[0])
+    for took in (0.001, 0.003):
+        stats.add(took)
+    cpu[0] += 0.25  # a quarter of a core over the 1 s below
+    report = stats.report(now=101.0, sim_t=2.0)
+    assert report == pytest.approx({"step_time_mean_ms": 2.0, "step_time_max_ms": 3.0, "rtf": 2.0,
+                                    "cpu_percent": 25.0})
+    assert stats.report(now=102.0, sim_t=3.0)["step_time_mean_ms"] == 0.0  # a new interval
+
+
+def test_kernel_warm_up_hook_calls_ropes_warm_up_when_present(monkeypatch):
+    from rope_sim import sim as sim_main
+    from rope_sim.core import ropes
+
+    class Log:
+        def __init__(self):
+            self.lines = []
+
+        def warning(self, text, **k):
+            self.lines.append(text)
+
+        debug = warning
+
+    assert sim_main._warm_up_order("rigid") == ["rigid", "spring", "straight"]
+    monkeypatch.delattr(ropes, "warm_up", raising=False)
+    log = Log()
+    sim_main._warm_up_kernels(["spring"], log)  # absent: nothing happens
+    assert log.lines == []
+    warmed = []
+
+    def warm_up(kind):
+        warmed.append(kind)
+        if kind == "straight":
+            raise RuntimeError("no compiler")
+        return 0.5
+
+    monkeypatch.setattr(ropes, "warm_up", warm_up, raising=False)
+    sim_main._start_warm_up(["spring", "straight", "rigid"], log).join(WAIT)
+    assert warmed == ["spring", "straight", "rigid"]  # a failure does not stop the others
+    assert any("straight failed" in line and "no compiler" in line for line in log.lines)
+
+
 # --- input as real drivers send it ----------------------------------------------------------------
 
 #: teleop_twist_keyboard at its defaults (speed 0.5, turn 1.0): key -> (linear x, y, z, angular z)
