@@ -1,7 +1,7 @@
 """Tests of the ``sim`` executable (/world and /rope in one process) and its adapters.
 
 The first part needs no ROS graph: the parameter file against the table, descriptors, message
-conversions and the SimCore's pacing, watchdog and input checks. The second part starts
+conversions and the SimSession's pacing, watchdog and input checks. The second part starts
 ``python -m rope_sim.sim`` as a subprocess over real DDS on the loopback and talks to it with the
 rclpy client APIs ``ros2 param`` / ``ros2 service`` / ``ros2 topic`` use. One sim process serves
 the module (its own ROS domain); tests that need a known state call /world/reset first. Tests that
@@ -13,17 +13,17 @@ import json
 import math
 import re
 import signal
-import subprocess
-from pathlib import Path
+import time
 
 import numpy as np
 import pytest
-from ros_probe import REPO, next_domain, start_sim, stop
-from ros_probe import Probe as BaseProbe
+from ros_probe import REPO, Probe, RunningSim, start_sim, stop, wait_running
 
 from rope_sim.adapters.ros import params_bridge as PB
-from rope_sim.adapters.ros.sim_core import (MAX_CATCHUP_STEPS, InputWatchdog, SimCore, check_live_spec,
-                                            check_record_path, check_twist, joy_input)
+from rope_sim.adapters.ros.inputs import InputWatchdog, check_twist, joy_input, twist_input
+from rope_sim.adapters.ros.pacing import MAX_CATCHUP_S, MAX_CATCHUP_STEPS
+from rope_sim.adapters.ros.session import SimSession
+from rope_sim.adapters.ros.sim_core import check_live_spec, check_record_path
 from rope_sim.core import params as P
 from rope_sim.core.level import Level, load_level
 from rope_sim.paths import find_level
@@ -143,7 +143,8 @@ def test_input_checks():
     assert "non-finite" in check_twist(float("nan"), 0.0, 0.0)
     assert "out of range" in check_twist(0.0, 5e3, 0.0)
     mapping = {s.name: s.default for s in P.PARAMS if s.name.startswith("joy.")}
-    assert joy_input([0.5, -1.0], [0, 1, 0], mapping) == (0.5, -1.0, False, True, False)
+    # joy.scale_x defaults to -1 (the joy driver reports left as +1; changed on purpose, issue 15)
+    assert joy_input([0.5, -1.0], [0, 1, 0], mapping) == (-0.5, -1.0, False, True, False)
     assert "axes" in joy_input([0.5], [0, 1, 0], mapping)
     assert "buttons" in joy_input([0.5, 0.0], [1], mapping)
     assert "non-finite" in joy_input([float("inf"), 0.0], [0, 0, 0], mapping)
@@ -158,9 +159,9 @@ def test_watchdog_zeroes_stale_sources_and_sums_fresh_ones():
     assert w.held(11.0) == (0.0, 0.0, False)
 
 
-def _core(**values) -> SimCore:
+def _core(**values) -> SimSession:
     clock = [100.0]
-    core = SimCore(load_level(find_level("default")), values, wall=lambda: clock[0])
+    core = SimSession(load_level(find_level("default")), values, wall=lambda: clock[0])
     core.fake_clock = clock
     return core
 
@@ -203,9 +204,19 @@ def test_core_rate_changes_notify_the_timer():
     assert calls == [120.0, 200.0]
     assert core.world.dt == pytest.approx(0.01)
     core.set_params({"physics.rate": 1000, "sim.real_time_factor": 10.0})  # 10 000 steps/s wanted
-    assert core.tick_rate() == 500.0 and core.max_steps_per_tick() == 4 * 20
+    # The catch-up window is MAX_CATCHUP_S of wall time (was 4 ticks: changed on purpose, issue 14)
+    assert core.tick_rate() == 500.0 and core.max_steps_per_tick() == math.ceil(MAX_CATCHUP_S * 10_000)
     core.tick(200.0)
     assert core.tick(200.0 + 1.0 / 500.0) == 20  # each tick runs 20 steps
+
+
+def test_a_short_hiccup_costs_no_steps_at_a_high_rate():
+    core = _core(**{"physics.rate": 240})
+    core.tick(100.0)
+    assert core.tick(100.0 + 0.05) == 12  # 50 ms late at 240 Hz: caught up, not dropped
+    assert core.skipped_steps == 0
+    assert core.tick(100.0 + 0.05 + 1.0) == math.ceil(MAX_CATCHUP_S * 240)  # 1 s: dropped
+    assert core.skipped_steps > 200
 
 
 def test_core_set_params_level_rejection_changes_nothing():
@@ -229,94 +240,193 @@ def test_record_settings_checks(tmp_path):
     assert check_live_spec("yes") is not None
 
 
+def test_step_stats_report_cpu_share_and_real_time_factor():
+    from rope_sim.adapters.ros.step_stats import StepStats
+
+    cpu = [10.0]
+    stats = StepStats(now=100.0, sim_t=0.0, cpu=lambda: cpu[0])
+    for took in (0.001, 0.003):
+        stats.add(took)
+    cpu[0] += 0.25  # a quarter of a core over the 1 s below
+    report = stats.report(now=101.0, sim_t=2.0)
+    assert report == pytest.approx({"step_time_mean_ms": 2.0, "step_time_max_ms": 3.0, "rtf": 2.0,
+                                    "cpu_percent": 25.0})
+    assert stats.report(now=102.0, sim_t=3.0)["step_time_mean_ms"] == 0.0  # a new interval
+
+
+def test_kernel_warm_up_hook_calls_ropes_warm_up_when_present(monkeypatch):
+    from rope_sim import sim as sim_main
+    from rope_sim.core import ropes
+
+    class Log:
+        def __init__(self):
+            self.lines = []
+
+        def warning(self, text, **k):
+            self.lines.append(text)
+
+        debug = warning
+
+    assert sim_main._warm_up_order("rigid") == ["rigid", "spring", "straight"]
+    monkeypatch.delattr(ropes, "warm_up", raising=False)
+    log = Log()
+    sim_main._warm_up_kernels(["spring"], log)  # absent: nothing happens
+    assert log.lines == []
+    warmed = []
+
+    def warm_up(kind):
+        warmed.append(kind)
+        if kind == "straight":
+            raise RuntimeError("no compiler")
+        return 0.5
+
+    monkeypatch.setattr(ropes, "warm_up", warm_up, raising=False)
+    sim_main._start_warm_up(["spring", "straight", "rigid"], log).join(WAIT)
+    assert warmed == ["spring", "straight", "rigid"]  # a failure does not stop the others
+    assert any("straight failed" in line and "no compiler" in line for line in log.lines)
+
+
+# --- input as real drivers send it ----------------------------------------------------------------
+
+#: teleop_twist_keyboard at its defaults (speed 0.5, turn 1.0): key -> (linear x, y, z, angular z)
+TELEOP_TWIST_KEYBOARD = {
+    "i": (0.5, 0.0, 0.0, 0.0), ",": (-0.5, 0.0, 0.0, 0.0),
+    "j": (0.0, 0.0, 0.0, 1.0), "l": (0.0, 0.0, 0.0, -1.0),
+    "u": (0.5, 0.0, 0.0, 1.0), "o": (0.5, 0.0, 0.0, -1.0),
+    "J": (0.0, 0.5, 0.0, 0.0), "L": (0.0, -0.5, 0.0, 0.0),
+    "t": (0.0, 0.0, 0.5, 0.0), "b": (0.0, 0.0, -0.5, 0.0), "k": (0.0, 0.0, 0.0, 0.0),
+}
+
+
+def driver_joy(**pushed):
+    """(axes, buttons) as the ROS joy driver sends them for an Xbox-style pad at rest (8 axes,
+    triggers at +1, 11 buttons), with ``a<i>=value`` axes pushed. Horizontal axes: +1 is left."""
+    axes = [0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    for name, value in pushed.items():
+        axes[int(name[1:])] = float(value)
+    return axes, [0] * 11
+
+
+def test_joy_as_the_driver_sends_it_walks_the_way_the_stick_points():
+    core = _core()
+    axes, buttons = driver_joy(a0=1.0)  # left stick fully left
+    assert core.on_joy(axes, buttons, now=core.fake_clock[0]) == (None, [])
+    core.tick(core.fake_clock[0])
+    assert core.world.move == (-1.0, 0.0)
+    axes, buttons = driver_joy(a0=-1.0, a1=1.0)  # right and up
+    core.on_joy(axes, buttons, now=core.fake_clock[0])
+    core.tick(core.fake_clock[0] + DT)
+    assert core.world.move == (1.0, 1.0)
+    core.set_params({"joy.axis_x": 6, "joy.axis_y": 7})  # the D-pad: the same sign as the sticks
+    axes, buttons = driver_joy(a6=1.0)
+    core.on_joy(axes, buttons, now=core.fake_clock[0])
+    core.tick(core.fake_clock[0] + 2 * DT)
+    assert core.world.move == (-1.0, 0.0)
+    core.set_params({"joy.scale_x": 1.0})  # a driver or remapper that reports right as +1
+    core.on_joy(axes, buttons, now=core.fake_clock[0])
+    core.tick(core.fake_clock[0] + 3 * DT)
+    assert core.world.move == (1.0, 0.0)
+    with pytest.raises(P.ParamError, match="joy.scale_x"):
+        core.set_params({"joy.scale_x": math.inf})
+
+
+def test_teleop_twist_keyboard_default_keys_walk_jump_and_aim():
+    expected = {"i": (0.5, 0.0, False), ",": (-0.5, 0.0, False), "j": (-1.0, 0.0, False),
+                "l": (1.0, 0.0, False), "u": (-0.5, 0.0, False), "o": (1.0, 0.0, False),
+                "J": (0.0, 0.5, False), "L": (0.0, -0.5, False), "t": (0.0, 0.0, True),
+                "b": (0.0, 0.0, False), "k": (0.0, 0.0, False)}
+    for key, (x, y, z, az) in TELEOP_TWIST_KEYBOARD.items():
+        core = _core()
+        assert core.on_cmd_vel(x, y, z, now=core.fake_clock[0], angular_z=az) is None, key
+        core.tick(core.fake_clock[0])
+        mx, my = expected[key][:2]
+        assert core.world.move == (mx, my), key
+        assert core.watchdog.held(core.fake_clock[0])[2] is expected[key][2], key
+    assert twist_input(0.0, 0.0, 1.0) == (0.0, 0.0, True)  # our own teleop's jump
+    assert "non-finite" in twist_input(0.0, 0.0, 0.0, math.nan)
+
+
+def test_unpaced_runs_slices_of_steps_and_is_validated():
+    t = [100.0]
+
+    def wall():  # every reading advances 1 ms, so a slice ends after UNPACED_SLICE_S
+        t[0] += 0.001
+        return t[0]
+
+    from rope_sim.adapters.ros.pacing import UNPACED_SLICE_S, UNPACED_TICK_S
+
+    core = SimSession(load_level(find_level("default")), {}, wall=wall)
+    calls = []
+    core.on_timing.append(lambda: calls.append(core.tick_period()))
+    steps = []
+    core.on_state.append(lambda events: steps.append(core.world.steps))
+    core.set_params({"sim.unpaced": True})
+    assert calls == [UNPACED_TICK_S]
+    n = core.tick()
+    assert n == pytest.approx(UNPACED_SLICE_S / 0.001, abs=2) and n > MAX_CATCHUP_STEPS
+    assert steps[-n:] == list(range(1, n + 1))  # every step notified (published)
+    stats = core.stats()
+    assert stats["unpaced"] is True and stats["rtf_target"] == 0.0 and stats["cpu_percent"] >= 0.0
+    core.set_paused(True)
+    assert core.tick() == 0
+    with pytest.raises(P.ParamError, match="sim.unpaced"):
+        core.set_params({"sim.unpaced": 1})
+    assert core.unpaced()
+    core.set_params({"sim.unpaced": False})
+    assert calls[-1] == pytest.approx(DT)
+
+
+def test_diagnostics_status_paced_and_unpaced():
+    from rope_sim.adapters.ros.messages import diagnostics_msg
+
+    behind = diagnostics_msg({"rtf": 0.5, "paused": False, "unpaced": False}, 1.0, 1.0).status[0]
+    assert behind.level == behind.WARN and "behind real time" in behind.message
+    fast = diagnostics_msg({"rtf": 0.5, "paused": False, "unpaced": True}, 1.0, 1.0).status[0]
+    assert fast.level == fast.OK and fast.message.startswith("unpaced")
+
+
+def test_state_builders_reuse_messages_and_match_fresh_ones():
+    from rope_sim.adapters.ros import messages as M
+    from rope_sim.adapters.ros.state_msgs import DynamicMarkersBuilder, RopePathBuilder
+    from rope_sim.core.world import World
+
+    world = World(load_level(find_level("default")))
+    path_b, markers_b = RopePathBuilder(), DynamicMarkersBuilder()
+    world.set_input(0.0, 1.0)
+    assert world.fire().ok
+    for _ in range(30):
+        world.step()
+        path, markers = path_b.build(world, world.t), markers_b.build(world, world.t)
+    assert path is path_b.build(world, world.t)  # the same object, refilled
+    assert path == M.rope_path_msg(world, world.t)
+    assert markers == M.dynamic_markers_msg(world, world.t)
+    assert len(path.poses) >= 2 and path.poses[-1].header.stamp == path.header.stamp
+    world.release()
+    world.step()
+    assert path_b.build(world, world.t).poses == []
+    assert {m.ns: m.action for m in markers_b.build(world, world.t).markers}["rope"] == 2  # DELETE
+
+
 # =================================================================================================
 # Over DDS: the sim as a subprocess
 # =================================================================================================
 
 
 
-class Probe(BaseProbe):
-    """The shared probe, plus a repeating /cmd_vel and the parameter client ``ros2 param`` uses."""
-
-    def __init__(self, domain: int):
-        super().__init__(domain, "test_probe")
-        from geometry_msgs.msg import Twist
-
-        self._param_clients = {}
-        self._cmd = Twist()
-        self._cmd_pub = self.node.create_publisher(Twist, "/cmd_vel", 10)
-        self._holding = False
-        self.node.create_timer(0.05, self._send_cmd)
-
-    def hold(self, x=0.0, y=0.0, z=0.0) -> None:
-        """Publish this /cmd_vel at 20 Hz while spinning (a zero one stops the repeats)."""
-        self._cmd.linear.x, self._cmd.linear.y, self._cmd.linear.z = float(x), float(y), float(z)
-        self._holding = (x, y, z) != (0.0, 0.0, 0.0)
-        self._cmd_pub.publish(self._cmd)
-
-    def _send_cmd(self) -> None:
-        if self._holding:
-            self._cmd_pub.publish(self._cmd)
-
-    # parameters (the services `ros2 param` uses)
-    def params(self, node_name: str):
-        from rclpy.parameter_client import AsyncParameterClient
-
-        client = self._param_clients.get(node_name)
-        if client is None:
-            client = self._param_clients[node_name] = AsyncParameterClient(self.node, node_name)
-            assert self.wait_for(client.services_are_ready), f"parameter services of {node_name}"
-        return client
-
-    def get(self, node_name: str, *names: str) -> list:
-        from rclpy.parameter import parameter_value_to_python
-
-        res = self.complete(self.params(node_name).get_parameters(list(names)))
-        return [parameter_value_to_python(v) for v in res.values]
-
-    def set(self, node_name: str, **values):
-        from rclpy.parameter import Parameter
-
-        params = [Parameter(k.replace("__", "."), value=v) for k, v in values.items()]
-        return self.complete(self.params(node_name).set_parameters(params)).results
-
-
-class Sim:
-    def __init__(self, proc, probe: Probe, log_path: Path):
-        self.proc, self.probe, self.log_path = proc, probe, log_path
-
-    def log(self) -> str:
-        return self.log_path.read_text(errors="replace")
-
-
-def _wait_running(probe: Probe, proc: subprocess.Popen, log_path: Path) -> None:
-    from rosgraph_msgs.msg import Clock
-
-    clock = probe.listen("/clock", Clock)
-    ok = probe.wait_for(lambda: len(clock) > 3 or proc.poll() is not None, 30.0)
-    assert proc.poll() is None, f"sim exited ({proc.returncode}):\n{log_path.read_text(errors='replace')}"
-    assert ok, f"no /clock from the sim:\n{log_path.read_text(errors='replace')}"
-
-
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory):
-    domain = next_domain()
-    log_path = tmp_path_factory.mktemp("sim") / "sim.log"
-    proc = start_sim(domain, log_path, "--params-file", str(CONFIG), "-p", "input.timeout:=1.0")
-    probe = Probe(domain)
+    s = RunningSim(tmp_path_factory.mktemp("sim"), "--params-file", str(CONFIG), "-p", "input.timeout:=1.0")
     try:
-        _wait_running(probe, proc, log_path)
-        yield Sim(proc, probe, log_path)
+        yield s
     finally:
-        probe.close()
-        stop(proc)
+        s.close()
 
 
 def _clock_t(msg) -> float:
     return msg.clock.sec + msg.clock.nanosec * 1e-9
 
 
-def _reset(sim: Sim) -> None:
+def _reset(sim: RunningSim) -> None:
     from nav_msgs.msg import Odometry
 
     p = sim.probe
@@ -327,7 +437,7 @@ def _reset(sim: Sim) -> None:
     assert p.wait_for(lambda: len(odom) > 20)  # settled on the floor at the spawn
 
 
-def _odom_xy(sim: Sim):
+def _odom_xy(sim: RunningSim):
     from nav_msgs.msg import Odometry
 
     odom = sim.probe.listen("/avatar/odom", Odometry)
@@ -592,6 +702,161 @@ def test_level_parameter_reloads_the_level(sim):
     assert res.successful
 
 
+@pytest.mark.ros
+def test_joy_driver_stick_left_walks_left_over_dds(sim):
+    """axis 0 = +1 is the joy driver's "left": the avatar must walk left (it walked right)."""
+    from sensor_msgs.msg import Joy
+
+    _reset(sim)
+    p = sim.probe
+    x0, _ = _odom_xy(sim)
+    axes, buttons = driver_joy(a0=1.0)
+    left = Joy(axes=axes, buttons=buttons)
+    end = p.wait_for(lambda: (p.publish("/joy", left), _odom_xy(sim)[0] < x0 - 1.0)[1])
+    rest_axes, _ = driver_joy()
+    p.publish("/joy", Joy(axes=rest_axes, buttons=buttons))
+    assert end, f"avatar at x = {_odom_xy(sim)[0]:.2f} m after stick left from {x0:.2f} m"
+
+
+@pytest.mark.ros
+def test_teleop_twist_keyboard_keys_walk_and_jump_over_dds(sim):
+    """The Twists teleop_twist_keyboard sends for l, j and t (angular.z -1, +1; linear.z +0.5)."""
+    p = sim.probe
+    for key, moved in (("l", lambda x, y, x0, y0: x > x0 + 1.0), ("j", lambda x, y, x0, y0: x < x0 - 1.0),
+                       ("t", lambda x, y, x0, y0: y > y0 + 0.5)):
+        _reset(sim)
+        x0, y0 = _odom_xy(sim)
+        x, y, z, az = TELEOP_TWIST_KEYBOARD[key]
+        p.hold(x, y, z, az)
+        ok = p.wait_for(lambda: moved(*_odom_xy(sim), x0, y0))
+        p.hold(*TELEOP_TWIST_KEYBOARD["k"])
+        assert ok, f"key {key}: avatar at {_odom_xy(sim)} from ({x0:.2f}, {y0:.2f})"
+
+
+@pytest.mark.ros
+def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_domain_id, tmp_path):
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    log_path = tmp_path / "sim.log"
+    proc = start_sim(ros_domain_id, log_path, "-p", "sim.unpaced:=true", "-p", "physics.rate:=60")
+    probe = Probe(ros_domain_id)
+    try:
+        wait_running(probe, proc, log_path)
+        deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        clock = probe.listen("/clock", Clock, deep, key="deep_clock")
+        w0 = time.monotonic()
+        probe.spin_for(1.5)
+        wall = time.monotonic() - w0
+        stamps = [m.clock.sec * 10**9 + m.clock.nanosec for m in clock]
+        assert len(stamps) > 100, log_path.read_text(errors="replace")
+        sim_s = (stamps[-1] - stamps[0]) * 1e-9
+        print(f"\nunpaced: {sim_s:.1f} s of sim time in {wall:.1f} s of wall, {len(stamps)} steps received")
+        assert sim_s > 2.0 * wall, (sim_s, wall)  # faster than real time
+        steps = np.diff(np.array(stamps)) * 1e-9 * 60.0
+        assert np.all(np.abs(steps - np.round(steps)) < 1e-6) and np.all(steps >= 1.0 - 1e-6)  # on the grid
+        # One /clock per step, not one per slice of steps: most arrive one step apart. (A reader
+        # on a loaded machine can miss some: DDS drops what its buffers cannot hold, and the sim
+        # never waits for a reader. That every step is handed to DDS is tested in-process below.)
+        assert np.median(steps) == pytest.approx(1.0), np.unique(np.round(steps), return_counts=True)
+        # Input and services are still served between slices.
+        odom = probe.listen("/avatar/odom", Odometry, deep, key="deep_odom")
+        assert probe.trigger("/world/reset").success
+        right = Twist()
+        right.linear.x = 1.0
+        assert probe.wait_for(lambda: (probe.publish("/cmd_vel", right),
+                                       bool(odom) and odom[-1].pose.pose.position.x > SPAWN[0] + 1.0)[1])
+        (res,) = probe.set("world", sim__unpaced=False)
+        assert res.successful
+        (res,) = probe.set("world", sim__unpaced=3)
+        assert not res.successful
+    finally:
+        probe.close()
+    assert stop(proc) in (0, -signal.SIGINT)
+    assert "Traceback" not in log_path.read_text(errors="replace")
+
+
+@pytest.mark.ros
+def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
+    """/markers, /rope/path, /avatar/odom are sent only with a subscriber; /clock always."""
+    from nav_msgs.msg import Odometry
+    from nav_msgs.msg import Path as PathMsg
+    from visualization_msgs.msg import MarkerArray
+
+    from rope_sim.adapters.ros.rope_node import RopeNode
+    from rope_sim.adapters.ros.world_node import LATCHED_QOS, WorldNode
+
+    probe = Probe(ros_domain_id)
+    try:
+        world_node, rope_node = WorldNode(context=probe.ctx), RopeNode(context=probe.ctx)
+        session = SimSession(load_level(find_level("default")), {})
+        world_node.attach(session)
+        rope_node.attach(session)
+        sent = {"markers": 0, "path": 0, "odom": 0, "clock": 0}
+        for node, attr, key in ((world_node, "pub_markers", "markers"), (rope_node, "pub_path", "path"),
+                                (world_node, "pub_odom", "odom"), (world_node, "pub_clock", "clock")):
+            pub = getattr(node, attr)
+            real = pub.publish
+            pub.publish = lambda msg, real=real, key=key: (sent.__setitem__(key, sent[key] + 1), real(msg))
+        session.set_paused(True)
+        for _ in range(20):
+            assert session.step_once().ok
+        assert sent == {"markers": 0, "path": 0, "odom": 0, "clock": 20}
+        probe.listen("/markers", MarkerArray, LATCHED_QOS)
+        probe.listen("/rope/path", PathMsg)
+        probe.listen("/avatar/odom", Odometry)
+        assert probe.wait_for(lambda: world_node.pub_markers.get_subscription_count() > 0
+                              and rope_node.pub_path.get_subscription_count() > 0
+                              and world_node.pub_odom.get_subscription_count() > 0)
+        for _ in range(5):
+            session.step_once()
+        assert sent == {"markers": 5, "path": 5, "odom": 5, "clock": 25}
+        session.set_params({"sim.unpaced": True})
+        session.set_paused(False)
+        before, n = dict(sent), session.tick()  # one unpaced slice: many steps, each one published
+        assert n > 1 and {k: sent[k] - before[k] for k in sent} == {"markers": n, "path": n, "odom": n, "clock": n}
+        world_node.destroy_node()
+        rope_node.destroy_node()
+    finally:
+        probe.close()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("kind", ["events", "single"])
+def test_ros_process_spins_in_the_background_and_shuts_down_in_order(ros_domain_id, kind):
+    """spin.RosProcess: a background spin thread is joined before rclpy.shutdown, the nodes are
+    destroyed, and the signal handlers and mask are as before."""
+    import threading
+
+    import rclpy
+
+    from rope_sim.adapters.ros import spin
+
+    before_handler = signal.getsignal(signal.SIGINT)
+    before_mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    ticks = []
+    with spin.RosProcess(["test"]) as ros:
+        assert signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # held until spinning
+        node = rclpy.create_node(f"spin_test_{kind}")
+        node.create_timer(0.01, lambda: ticks.append(threading.current_thread().name))
+        ros.start(node, executor=spin.make_executor(kind))
+        assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+        end = time.monotonic() + WAIT
+        while len(ticks) < 5 and time.monotonic() < end:
+            time.sleep(0.01)
+        assert not ros.stopping
+        ros.request_stop()
+        thread = ros._thread
+    assert ros.stopping and not thread.is_alive() and not rclpy.ok()
+    assert len(ticks) >= 5 and set(ticks) == {"ros_spin"}  # callbacks ran on the spin thread
+    assert signal.getsignal(signal.SIGINT) is before_handler
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == before_mask
+    with pytest.raises(ValueError, match="unknown executor"):
+        spin.make_executor("fast")
+
+
 # --- process lifecycle ----------------------------------------------------------------------------
 
 @pytest.mark.ros
@@ -601,7 +866,7 @@ def test_signal_stops_cleanly_and_unwritable_record_path_is_reported(sig, ros_do
     proc = start_sim(ros_domain_id, log_path, "-p", f"record.path:={tmp_path}/missing/dir/x.rrd")
     probe = Probe(ros_domain_id)
     try:
-        _wait_running(probe, proc, log_path)
+        wait_running(probe, proc, log_path)
     finally:
         probe.close()
     code = stop(proc, sig)
@@ -629,7 +894,7 @@ def test_record_path_writes_a_recording_with_the_fire(ros_domain_id, tmp_path):
     proc = start_sim(ros_domain_id, log_path, "-p", f"record.path:={rrd}")
     probe = Probe(ros_domain_id)
     try:
-        _wait_running(probe, proc, log_path)
+        wait_running(probe, proc, log_path)
         probe.hold(y=1.0)
         probe.spin_for(0.3)
         res = probe.trigger("/rope/fire")
