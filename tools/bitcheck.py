@@ -7,8 +7,8 @@
 Hashes, with repr() of floats, the state after every frame (every body of the space: position,
 velocity, angle, angular velocity; the rope's points, tension, rest length, passes, wraps; the
 pending events) and the rope's points and tension after every substep, of: the rope scenes (scenes.py), every scenario in scenarios/ (samples and
-events too), and every world-running test function of tests/test_objects.py,
-test_straight_rope.py, test_ropes.py and test_world.py (crates, platforms, levers, reeling, a
+events too), and every world-running test function of tests/core/test_objects.py,
+test_straight_rope.py, test_world.py and tests/test_ropes.py (crates, platforms, levers, reeling, a
 grounded avatar pulled by the rope...), one case per parameter set. A test that fails is
 recorded as such (its hash still covers the frames it ran). About a minute on a quiet machine.
 """
@@ -23,7 +23,8 @@ import traceback
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
+# the test modules it replays: tests/core/ (and tests/ for those not moved into a folder yet)
+sys.path[:0] = [str(REPO / "tests" / "core"), str(REPO / "tests")]
 
 from rope_sim.core import world as W  # noqa: E402
 

@@ -2,7 +2,7 @@
 
 The default level recreates the prototype's one-screen scene: 1600 px wide, 16 px black tiles,
 50 px per metre. The layout below is the single source of the map; docs/levels.md lists the
-same features in metres and tests/test_level.py checks the committed file matches it.
+same features in metres and tests/core/test_level.py checks the committed file matches it.
 
     python -m rope_sim.tools.make_default_level            # rewrite levels/default.tmx
     python -m rope_sim.tools.make_default_level --check    # exit 1 if the file is out of date

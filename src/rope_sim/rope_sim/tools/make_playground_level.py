@@ -4,7 +4,7 @@ Same frame as the default level (1600 x 896 px, 16 px tiles, 50 px per metre, sp
 a platform gliding under the ceiling to hook, a light crate on the floor to reel in, a heavy crate
 that pulls you instead, a conveyor, a lever on a post, an elevator on a polyline path, and plain
 blocks to swing from and wrap around. The layout below is the single source of the map;
-tests/test_objects.py checks the committed file matches it.
+tests/core/test_objects.py checks the committed file matches it.
 
     python -m rope_sim.tools.make_playground_level            # rewrite levels/playground.tmx
     python -m rope_sim.tools.make_playground_level --check    # exit 1 if the file is out of date

@@ -23,7 +23,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import os
 import re
 import subprocess
 import sys
@@ -35,15 +34,13 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from test_load_faults import REPO, RunningSim, clock_advances, sim_env  # noqa: E402
-
-from rope_sim.core import params as P  # noqa: E402
-from rope_sim.core.level import LevelError, load_level  # noqa: E402
-from rope_sim.core.params import ParamError  # noqa: E402
-from rope_sim.core.scenario import ScenarioError, load_scenario, run  # noqa: E402
-from rope_sim.core.world import World  # noqa: E402
-from rope_sim.paths import find_level  # noqa: E402
+from rope_sim.core import params as P
+from rope_sim.core.level import LevelError, load_level
+from rope_sim.core.params import ParamError
+from rope_sim.core.scenario import ScenarioError, load_scenario, run
+from rope_sim.core.world import World
+from rope_sim.paths import find_level
+from test_load_faults import REPO, RunningSim, clock_advances, sim_env  # tests/ is on pythonpath (pytest.ini)
 
 DEFAULT_TMX = Path(find_level("default"))
 LEVEL = load_level(str(DEFAULT_TMX))

@@ -16,7 +16,7 @@ from rope_sim.core.objects import OBJECT_TYPES, parse_objects
 from rope_sim.core.scenario import parse_scenario, run
 from rope_sim.core.world import World
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PLAYGROUND = REPO / "levels" / "playground.tmx"
 KINDS = ["spring", "rigid", "straight"]
 TILE = 0.5

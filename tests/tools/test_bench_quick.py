@@ -16,7 +16,7 @@ import pytest
 from rope_sim import scenes
 from rope_sim.bench import accuracy, baselines, energy, main, report, speed_sim
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # --- the references are right on their own -----------------------------------------------------

@@ -16,7 +16,7 @@ from rope_sim.sweep import SpecError, execute, load_spec, run_all, run_tasks
 from rope_sim.sweep import spec as spec_mod
 from rope_sim.sweep.table import physics_columns
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PY = sys.executable
 
 

@@ -17,10 +17,10 @@ from hypothesis.extra.numpy import arrays
 from rope_sim.core.level import (MAX_MAP_TILES, Block, Level, LevelError, LevelObject, load_level,
                                  merge_tiles)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LEVELS = ROOT / "levels"
 DEFAULT = LEVELS / "default.tmx"
-FIXTURES = Path(__file__).resolve().parent / "data" / "levels"
+FIXTURES = Path(__file__).resolve().parents[1] / "data" / "levels"
 
 # ----------------------------------------------------------------------------------------------
 # helpers

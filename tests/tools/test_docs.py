@@ -15,7 +15,7 @@ import pytest
 
 from rope_sim.core import params as P
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 README = REPO / "README.md"
 PAGES = sorted((REPO / "docs").rglob("*.md"))
 MARKDOWN = [README, *PAGES]

@@ -10,7 +10,7 @@ import pytest
 
 from rope_sim.core.scenario import ScenarioError, load_scenario, parse_scenario, run
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 LEVEL = REPO / "levels" / "default.tmx"
 
 README_EXAMPLE = f"""

@@ -10,7 +10,7 @@ import pytest
 from rope_sim.core.level import load_level
 from rope_sim.core.world import World
 
-LEVELS = sorted((Path(__file__).resolve().parents[1] / "levels").glob("*.tmx"))
+LEVELS = sorted((Path(__file__).resolve().parents[2] / "levels").glob("*.tmx"))
 
 
 @pytest.mark.parametrize("path", LEVELS, ids=[p.name for p in LEVELS])
@@ -35,7 +35,7 @@ def test_level_steps_with_each_rope(path, kind):
 
 # What the hand-written TMX decoder (replaced by pytiled-parser in issue 15) loaded from every map
 # in levels/ and tests/data/levels/, recorded with it at 82d9518 before it was removed.
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXPECTED = json.loads((ROOT / "tests" / "data" / "levels" / "expected_loads.json").read_text(encoding="utf-8"))
 
 
