@@ -1,4 +1,5 @@
-"""World behaviour: walking, jumping, firing in 8 directions, reeling, release, bad input."""
+"""World behaviour: walking, jumping, firing in 8 directions, reeling, release, bad input (bad parameters:
+test_param_validation.py)."""
 from __future__ import annotations
 
 import math
@@ -7,7 +8,6 @@ import numpy as np
 import pytest
 
 from rope_sim.core.level import Level
-from rope_sim.core.params import ParamError
 from rope_sim.core.world import World, WorldOptions
 
 TILE = 0.5
@@ -281,23 +281,7 @@ def test_swinging_with_the_arrows_pumps_the_swing():
     assert amplitude(True) > 2.0
 
 
-# --- parameters and input validation ---------------------------------------------------------
-
-def test_rejected_parameters_change_nothing():
-    world = World(box_level())
-    before = dict(world.params)
-    with pytest.raises(ParamError) as err:
-        world.set_params({"gravity": 5.0, "rope.min_length": 50.0})  # min > max
-    assert err.value.name == "rope.min_length"
-    assert dict(world.params) == before
-    with pytest.raises(ParamError):
-        world.set_params({"gravity": float("nan")})
-    with pytest.raises(ParamError):
-        world.set_params({"no.such": 1})
-    assert dict(world.params) == before
-    assert world.set_params({"gravity": 5.0}) == ["gravity"]
-    assert world.space.gravity.y == -5.0
-
+# --- input validation ------------------------------------------------------------------------
 
 @pytest.mark.parametrize("bad", [(float("nan"), 0), (0, float("inf")), (1e9, 0), ("x", 0)])
 def test_garbage_input_is_ignored(bad):

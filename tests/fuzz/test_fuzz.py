@@ -3,9 +3,7 @@
 Each property runs a bounded number of examples (``max_examples`` below) so the suite stays fast;
 conftest disables hypothesis' deadline. What must hold:
 
-(a) core parameters: for every row of the table, any value (NaN, ±inf, negative, huge, 0, wrong
-    types, in range): ``World.set_params`` raises ParamError and changes nothing, or accepts, and
-    then 60 steps with a rope attached keep the world finite. Cross-rule violations are rejected.
+(a) core parameters: moved to core/test_param_validation.py (the same values, from param_values.py).
 (b) the same through the ROS parameter services of ONE running sim (module fixture), with raw
     rcl_interfaces messages of every ParameterType: rejected with a reason and get_parameters
     shows the old value, or accepted and /avatar/odom stays finite.
@@ -34,9 +32,10 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from param_values import in_range, world_is_finite
+
 from rope_sim.core import params as P
 from rope_sim.core.level import LevelError, load_level
-from rope_sim.core.params import ParamError
 from rope_sim.core.scenario import ScenarioError, load_scenario, run
 from rope_sim.core.world import World
 from rope_sim.paths import find_level
@@ -46,114 +45,6 @@ DEFAULT_TMX = Path(find_level("default"))
 LEVEL = load_level(str(DEFAULT_TMX))
 CORE_SPECS = [s for s in P.PARAMS if s.scope == "core"]
 FAST = settings(max_examples=60, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
-
-
-# =================================================================================================
-# (a) core parameters
-# =================================================================================================
-
-def in_range(spec: P.ParamSpec):
-    if spec.choices:
-        return st.sampled_from(spec.choices)
-    if spec.type is int:
-        return st.integers(int(spec.min), int(spec.max))
-    if spec.type is float:
-        return st.floats(spec.min, spec.max, allow_nan=False)
-    if spec.type is bool:
-        return st.booleans()
-    return st.text(max_size=20)
-
-
-GARBAGE = st.one_of(
-    st.sampled_from([math.nan, math.inf, -math.inf, 0, 0.0, -0.0, -1, -1.0, 1e300, -1e300, 1e-300,
-                     2 ** 63, -(2 ** 63), 5e-324, "", "1.0", "nan", True, False, None, [], [1.0], {}, (1, 2)]),
-    st.floats(),  # includes NaN, inf, subnormals
-    st.integers(-(2 ** 63), 2 ** 63),  # what YAML, JSON and ROS can carry (huge ints: see below)
-    st.text(max_size=10),
-    st.lists(st.floats(allow_nan=False), max_size=3),
-)
-
-
-@st.composite
-def param_update(draw):
-    spec = draw(st.sampled_from(CORE_SPECS))
-    value = draw(st.one_of(in_range(spec), GARBAGE, in_range(spec).map(lambda v: v * -1 if isinstance(v, (int, float)) and not isinstance(v, bool) else v)))
-    updates = {spec.name: value}
-    if draw(st.booleans()):  # sometimes a second parameter in the same (atomic) update
-        other = draw(st.sampled_from(CORE_SPECS))
-        updates[other.name] = draw(st.one_of(in_range(other), GARBAGE))
-    return updates
-
-
-def _finite(world: World) -> bool:
-    b = world.avatar.body
-    vals = [b.position.x, b.position.y, b.velocity.x, b.velocity.y]
-    if world.rope is not None:
-        vals += list(np.asarray(world.rope.points(), float).ravel())
-    return all(math.isfinite(v) for v in vals)
-
-
-@FAST
-@given(updates=param_update(), rope_type=st.sampled_from(["spring", "rigid", "straight"]))
-def test_core_set_params_is_all_or_nothing_and_accepted_values_stay_finite(updates, rope_type):
-    world = World(LEVEL, {"rope.type": rope_type})
-    world.set_input(0.0, 1.0)
-    assert world.fire().ok
-    world.set_input(0.0, 0.0)
-    world.step(2)
-    before = dict(world.params)
-    try:
-        world.set_params(updates)
-    except ParamError as e:
-        assert dict(world.params) == before  # all or nothing
-        assert e.name in updates or e.name == "rope.min_length"
-        assert e.reason
-        return
-    # accepted: every value is of the row's type and in its range
-    for name, value in updates.items():
-        spec = P.SPECS[name]
-        got = world.params[name]
-        assert type(got) is spec.type
-        if spec.min is not None:
-            assert spec.min <= got <= spec.max
-    # next_rope / reset parameters take effect on the next rope / respawn: exercise those too
-    if any(P.SPECS[n].applies != "live" for n in updates):
-        world.reset()
-        world.step(5)
-        world.set_input(0.0, 1.0)
-        world.fire()
-        world.set_input(0.0, 0.0)
-    with np.errstate(all="ignore"):
-        for _ in range(60):
-            world.step()
-            assert _finite(world)
-    kinds = {e["kind"] for e in world.pop_events()}
-    assert "avatar_fault" not in kinds or "reset" in kinds
-
-
-@FAST
-@given(lo=st.floats(0.1, 100.0), hi=st.floats(0.1, 100.0), together=st.booleans())
-def test_cross_rule_min_length_above_max_length_is_rejected(lo, hi, together):
-    world = World(LEVEL)
-    before = dict(world.params)
-    if together:
-        updates = {"rope.min_length": lo, "rope.max_length": hi}
-    else:  # one at a time against the current other value
-        updates = {"rope.min_length": lo}
-        hi = before["rope.max_length"]
-    if lo > hi:
-        with pytest.raises(ParamError, match="rope.max_length"):
-            world.set_params(updates)
-        assert dict(world.params) == before
-    else:
-        world.set_params(updates)
-        assert world.params["rope.min_length"] == lo
-
-
-def test_huge_integer_parameter_is_a_param_error():
-    world = World(LEVEL)
-    with pytest.raises(ParamError):
-        world.set_params({"gravity": 10 ** 400})
 
 
 # =================================================================================================
@@ -424,7 +315,7 @@ def test_world_set_input_ignores_garbage_or_clamps(mx, my, jump):
     world.fire()
     for _ in range(30):
         world.step()
-        assert _finite(world)
+        assert world_is_finite(world)
 
 
 # =================================================================================================

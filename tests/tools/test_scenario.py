@@ -1,4 +1,5 @@
-"""The scenario runner: the README example, determinism, and every bad-input path."""
+"""The scenario runner: the README example, determinism, and every bad-input path (bad ``params`` and
+``set`` values: core/test_param_validation.py)."""
 from __future__ import annotations
 
 import json
@@ -91,12 +92,6 @@ BAD = [
     ("duration: -1\n", "duration"),
     ("duration: .nan\n", "duration"),
     ("duration: 1e9\n", "duration"),
-    ("duration: 1\nparams: {rope.typo: 1}\n", "params.rope.typo"),
-    ("duration: 1\nparams: {gravity: abc}\n", "params.gravity"),
-    ("duration: 1\nparams: {gravity: 1000}\n", "params.gravity"),
-    ("duration: 1\nparams: {rope.type: elastic}\n", "params.rope.type"),
-    ("duration: 1\nparams: {rope.min_length: 20, rope.max_length: 10}\n", "params.rope.min_length"),
-    ("duration: 1\nparams: {level: other.tmx}\n", "params.level"),
     ("duration: 1\navatar_start: [1]\n", "avatar_start"),
     ("duration: 1\navatar_start: [a, 1]\n", "avatar_start[0]"),
     ("duration: 1\nrope_at_start: {anchor: [1, 2], x: 1}\n", "rope_at_start"),
@@ -107,7 +102,6 @@ BAD = [
     ("duration: 1\ninputs: [{t: 0, jump: 1}]\n", "inputs[0].jump"),
     ("duration: 1\ninputs: [{t: 0, fly: true}]\n", "inputs[0].fly"),
     ("duration: 1\ninputs: [{t: 1}, {t: 0.5}]\n", "inputs[1].t"),
-    ("duration: 1\ninputs: [{t: 0, set: {gravity: -1}}]\n", "inputs[0].set.gravity"),
     ("duration: 1\nsample_rate: 0\n", "sample_rate"),
 ]
 
