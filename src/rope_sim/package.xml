@@ -46,6 +46,9 @@
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- The test suite runs the linter over src/ and tests/ (tests/tools/test_lint.py, ruff.toml).
+       ruff has no rosdep key: install it next to the Python that runs the tests, pinned as in
+       requirements.txt: pip install ruff==0.17.5 -->
 
   <export>
     <build_type>ament_python</build_type>

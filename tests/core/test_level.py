@@ -1102,7 +1102,8 @@ def test_arcade_platformer_plays(tmp_path, arcade_platformer):
     from rope_sim.core.world import World
 
     # Spawn on the floor under the platform of Tiled's row 9, columns 7-10 (1 m tiles).
-    path = write(tmp_path, make_json_level(arcade_platformer, 128, (1088, 1728), {"Platforms": True}), name="level.json")
+    path = write(tmp_path, make_json_level(arcade_platformer, 128, (1088, 1728), {"Platforms": True}),
+                 name="level.json")
     world = World(load_level(path), {"rope.type": "rigid"})
     world.step(30)
     world.set_input(0, 1)

@@ -117,17 +117,23 @@ def test_level_variants_are_level_errors_naming_the_file(tmp_path, variant):
         "zero-width": lambda: t.replace('width="100"', 'width="0"').encode(),
         "zero-height": lambda: t.replace('height="56"', 'height="0"').encode(),
         "huge-width": lambda: t.replace('width="100"', 'width="100000"').encode(),
-        "huge-both": lambda: t.replace('width="100"', 'width="100000"').replace('height="56"', 'height="100000"').encode(),
+        "huge-both": lambda: (t.replace('width="100"', 'width="100000"')
+                              .replace('height="56"', 'height="100000"').encode()),
         "negative-width": lambda: t.replace('width="100"', 'width="-100"').encode(),
         "layer-size-mismatch": lambda: t.replace('name="terrain" width="100"', 'name="terrain" width="99"').encode(),
-        "tile-size-zero": lambda: t.replace('tilewidth="16" tileheight="16" infinite', 'tilewidth="0" tileheight="0" infinite').encode(),
+        "tile-size-zero": lambda: t.replace('tilewidth="16" tileheight="16" infinite',
+                                            'tilewidth="0" tileheight="0" infinite').encode(),
         "non-square": lambda: t.replace('tileheight="16" infinite', 'tileheight="8" infinite').encode(),
         "csv-garbage": lambda: t.replace("1,0,0,0,0", "1,x,0,\u00e9,0", 1).encode(),
-        "base64-garbage": lambda: re.sub(r'<data encoding="csv">.*?</data>', '<data encoding="base64">!!!notbase64</data>', t, flags=re.S).encode(),
-        "zlib-garbage": lambda: re.sub(r'<data encoding="csv">.*?</data>', '<data encoding="base64" compression="zlib">eJzLSM3JyQcABiwCFQ==</data>', t, flags=re.S).encode(),
+        "base64-garbage": lambda: re.sub(r'<data encoding="csv">.*?</data>',
+                                         '<data encoding="base64">!!!notbase64</data>', t, flags=re.S).encode(),
+        "zlib-garbage": lambda: re.sub(r'<data encoding="csv">.*?</data>',
+                                       '<data encoding="base64" compression="zlib">eJzLSM3JyQcABiwCFQ==</data>',
+                                       t, flags=re.S).encode(),
         "gid-overflow": lambda: t.replace("1,0,0,0,0", "99999999999,0,0,0,0", 1).encode(),
         "nan-ppm": lambda: t.replace('type="float" value="50"', 'type="float" value="nan"').encode(),
-        "deep-groups": lambda: t.replace("<layer ", "<group>" * 200 + "<layer ").replace("</layer>", "</layer>" + "</group>" * 200).encode(),
+        "deep-groups": lambda: (t.replace("<layer ", "<group>" * 200 + "<layer ")
+                                .replace("</layer>", "</layer>" + "</group>" * 200).encode()),
         "billion-laughs": lambda: _billion_laughs(t),
     }[variant]()
     res = _check_level(tmp_path, data)
@@ -161,7 +167,8 @@ BASE_SCENARIO = {
 
 ANY_VALUE = st.recursive(
     st.one_of(st.none(), st.booleans(), st.integers(-(2 ** 63), 2 ** 63), st.floats(), st.text(max_size=8),
-              st.sampled_from(["default.tmx", "spring", "rigid", "straight", "xpbd", "explicit", "/nonexistent/x.tmx"])),
+              st.sampled_from(["default.tmx", "spring", "rigid", "straight", "xpbd", "explicit",
+                               "/nonexistent/x.tmx"])),
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=6), inner, max_size=3),
     max_leaves=6,
 )

@@ -22,9 +22,9 @@ REPO = Path(__file__).resolve().parents[2]
 # --- the references are right on their own -----------------------------------------------------
 def test_axial_fundamental_matches_closed_form_for_equal_masses():
     # N equal masses m on N springs k, top fixed: ω_1 = 2·sqrt(k/m)·sin(π / (2(2N + 1)))
-    n, m, ea, l = 12, 0.3, 500.0, 0.5
-    f = accuracy.axial_fundamental(np.full(n, l), m, m, ea)
-    k = ea / l
+    n, m, ea, rest = 12, 0.3, 500.0, 0.5
+    f = accuracy.axial_fundamental(np.full(n, rest), m, m, ea)
+    k = ea / rest
     expect = 2 * math.sqrt(k / m) * math.sin(math.pi / (2 * (2 * n + 1))) / (2 * math.pi)
     assert f == pytest.approx(expect, rel=1e-12)
 
@@ -150,13 +150,13 @@ def test_position_energy_of_uniform_circular_motion_is_exact_to_second_order(spl
     # a mass on a spring of rest 1.2 m from a fixed centre, circling at r = 1.5 m, ω = 2 rad/s:
     # E = ½ m r²ω² + m g y + ½ EA/l (r − l)² exactly; the estimate from positions h1 before and
     # h2 after must converge to it as h² (also with h1 ≠ h2)
-    m, r, w, c, ea, l, t = 0.7, 1.5, 2.0, 3.0 + 4.0j, 50.0, 1.2, 0.3
-    exact = 0.5 * m * (r * w) ** 2 + m * 9.81 * _circle(t).imag + 0.5 * ea / l * (r - l) ** 2
+    m, r, w, c, ea, rest, t = 0.7, 1.5, 2.0, 3.0 + 4.0j, 50.0, 1.2, 0.3
+    exact = 0.5 * m * (r * w) ** 2 + m * 9.81 * _circle(t).imag + 0.5 * ea / rest * (r - rest) ** 2
     errs = []
     for h in (1e-2, 5e-3, 2.5e-3):
         h1, h2 = h, h * split
         pts = [np.array([c, _circle(s)]) for s in (t - h1, t, t + h2)]
-        e = energy.position_energy(*pts, h1, h2, [m], [l], ea)
+        e = energy.position_energy(*pts, h1, h2, [m], [rest], ea)
         errs.append(abs(e - exact))
     assert errs[0] < 1e-4 * exact
     assert errs[0] / errs[1] == pytest.approx(4.0, rel=0.05)
@@ -279,7 +279,8 @@ def test_quick_run_writes_results_outside_the_committed_ones_and_holds_the_invar
                  "accuracy_period.png", "speed.csv", "speed.png", "speed.md"):
         assert (out / name).is_file(), name
     rows = list(csv.DictReader(open(out / "accuracy.csv")))
-    ours = [r for r in rows if r["engine"] == "ours" and (int(r["rate"]), int(r["substeps"]), int(r["iterations"])) == accuracy.DEFAULT_SETTINGS]
+    ours = [r for r in rows if r["engine"] == "ours"
+            and (int(r["rate"]), int(r["substeps"]), int(r["iterations"])) == accuracy.DEFAULT_SETTINGS]
     period = {r["model"]: float(r["error"]) for r in ours if r["case"] == "period"}
     assert set(period) == {"spring", "rigid", "straight"}
     assert all(v <= 0.01 for v in period.values()), period

@@ -109,7 +109,10 @@ BAD = [
 @pytest.mark.parametrize("body,field", BAD)
 def test_bad_scenarios_name_the_field_and_write_nothing(tmp_path, body, field):
     # "!" marks a body without a level on purpose
-    text = body[1:] if body.startswith("!") else body if body.startswith(("level", "nonsense")) else f"level: {LEVEL}\n{body}"
+    if body.startswith("!"):
+        text = body[1:]
+    else:
+        text = body if body.startswith(("level", "nonsense")) else f"level: {LEVEL}\n{body}"
     path = write(tmp_path, text)
     out = tmp_path / "r.json"
     proc = run_cli(path, "--out", out)

@@ -79,11 +79,11 @@ def hooke_stretch(length: float, avatar_mass: float, rope_mass: float, stiffness
     stretches by T_j·l/EA.
     """
     m = rope_mass / segments
-    l = length / segments
+    seg = length / segments
     # segment j (0 = at the anchor) carries the avatar and the interior points j+1 .. segments-1
     below = np.arange(segments - 1, -1, -1)  # points below segment j
     tension = gravity * (avatar_mass + m * below)
-    return float(np.sum(tension * l / stiffness))
+    return float(np.sum(tension * seg / stiffness))
 
 
 # --- scenes added for the benchmarks (bench/) ------------------------------------------------

@@ -135,7 +135,8 @@ def checks(results: dict, quick: bool) -> list[dict]:
             if f["measure"] == "level size" and f["variant"] in ("spring", "straight"):
                 out.append({"check": f"cost flat in level size ({f['variant']})", "value": f["last_over_first"],
                             "limit": "<= 1.25", "met": f["last_over_first"] <= 1.25,
-                            "note": f"tiles ×{f['x_ratio']:.3g}; log-log slope {f['loglog_slope']:.3f}", "timing": True})
+                            "note": f"tiles ×{f['x_ratio']:.3g}; log-log slope {f['loglog_slope']:.3f}",
+                            "timing": True})
     if quick:  # timings are reported, never asserted: the quick run checks behaviour only
         for r in out:
             if r.get("timing"):

@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -69,8 +69,8 @@ def default_settings() -> tuple:
 
 
 DEFAULT_SETTINGS = default_settings()
-OURS = [(60, 1, 10), (60, 2, 10), (60, 2, 30), (60, 4, 30), (60, 4, 10), (60, 8, 10), (60, 16, 10), (60, 4, 1), (60, 4, 2),
-        (60, 4, 4), (60, 8, 2), (30, 4, 10), (120, 4, 10), (240, 4, 10), (120, 1, 10), (240, 2, 10)]
+OURS = [(60, 1, 10), (60, 2, 10), (60, 2, 30), (60, 4, 30), (60, 4, 10), (60, 8, 10), (60, 16, 10), (60, 4, 1),
+        (60, 4, 2), (60, 4, 4), (60, 8, 2), (30, 4, 10), (120, 4, 10), (240, 4, 10), (120, 1, 10), (240, 2, 10)]
 if DEFAULT_SETTINGS not in OURS:
     OURS.insert(0, DEFAULT_SETTINGS)
 OURS_QUICK = list(dict.fromkeys([DEFAULT_SETTINGS, (60, 8, 10)]))
@@ -157,10 +157,10 @@ def elastic_pendulum(length: float, mass: float, stiffness: float, angle_deg: fl
 def hooke_positions(length, segments, avatar_mass, rope_mass, stiffness, gravity=9.81):
     """Node heights below the anchor of a hanging chain at its static equilibrium (Hooke per segment)."""
     m = rope_mass / segments
-    l = length / segments
+    seg = length / segments
     below = np.arange(segments - 1, -1, -1)
     tension = gravity * (avatar_mass + m * below)
-    ext = l * (1 + tension / stiffness)
+    ext = seg * (1 + tension / stiffness)
     return np.concatenate(([0.0], -np.cumsum(ext)))
 
 
@@ -463,8 +463,9 @@ def run_one(case: str, model: str, engine: str, s, quick: bool) -> dict:
     check_every = 1 if isinstance(sim, B.CoreSim) else 10
     t0 = time.perf_counter()
     run = R.timed_run(sim, seconds, probe, check_every=check_every)
-    row = {"wall": time.perf_counter() - t0, "case": case, "model": model, "engine": engine, "rate": s[0], "substeps": s[1], "iterations": s[2],
-           "seconds": seconds, "cost": run.cost, "failed": run.failed or ""}
+    row = {"wall": time.perf_counter() - t0, "case": case, "model": model, "engine": engine,
+           "rate": s[0], "substeps": s[1], "iterations": s[2], "seconds": seconds, "cost": run.cost,
+           "failed": run.failed or ""}
     if run.failed:
         row["error"] = math.inf
         row["fail_t"] = run.fail_t

@@ -230,13 +230,13 @@ class PymunkChain(_ChainSim):
             body.position = (self.z0[i].real, self.z0[i].imag)
             body.velocity = (self.v0[i - 1].real, self.v0[i - 1].imag)
             s.add(body)
-            l = float(self.rest[i - 1])
+            rest_i = float(self.rest[i - 1])
             if joint == "pin":
                 c = pymunk.PinJoint(prev, body, prev_local, (0, 0))
-                c.distance = l
+                c.distance = rest_i
             else:
-                c = pymunk.DampedSpring(prev, body, prev_local, (0, 0), l, self.stiffness / l,
-                                        self.damping / l)
+                c = pymunk.DampedSpring(prev, body, prev_local, (0, 0), rest_i, self.stiffness / rest_i,
+                                        self.damping / rest_i)
             s.add(c)
             self.bodies.append(body)
             prev, prev_local = body, (0, 0)
@@ -289,16 +289,16 @@ class Box2DChain(_ChainSim):
                 body.massData = md
                 body.linearVelocity = (self.v0[i - 1].real, self.v0[i - 1].imag)
                 wi = 1.0 / float(self.masses[i - 1])
-            l = float(self.rest[i - 1])
+            rest_i = float(self.rest[i - 1])
             freq, ratio = 0.0, 0.0
             if soft:
                 m_eff = 1.0 / (w_prev + wi)
-                k, b = self.stiffness / l, self.damping / l
+                k, b = self.stiffness / rest_i, self.damping / rest_i
                 omega = math.sqrt(k / m_eff)
                 freq, ratio = omega / (2 * math.pi), b / (2 * m_eff * omega)
             j = w.CreateDistanceJoint(bodyA=prev, bodyB=body, anchorA=prev.position, anchorB=body.position,
                                       frequencyHz=freq, dampingRatio=ratio, collideConnected=False)
-            j.length = l
+            j.length = rest_i
             self.bodies.append(body)
             prev, w_prev = body, wi
 

@@ -187,7 +187,7 @@ def run(out_dir, quick: bool = False, quiet: bool = False, parts=("demos", "chai
         for part in R.progress(parts, "speed", quiet=quiet):
             try:
                 rows += _part(part, quick, scratch)
-            except Exception as e:  # one part failing (no ROS here, a sim that did not start) keeps the others
+            except Exception as e:  # noqa: BLE001 - one part failing (no ROS here, a sim that did not start) keeps the others
                 rows.append({"part": part, "case": "failed", "variant": f"{type(e).__name__}: {e}"[:2000]})
     R.write_csv(out_dir / "speed.csv", rows, ["part", "case", "variant", "rtf", "us_per_frame", "vs_pin",
                                                "vs_box2d", "import_warm_s", "process_s", "cpu_share"])
@@ -223,7 +223,8 @@ def checks(rows: list[dict]) -> list[dict]:
                     "value": first["import_warm_s"] - cached["import_warm_s"], "limit": f"<= {GOAL_COMPILE_S:g} s",
                     "met": first["import_warm_s"] - cached["import_warm_s"] <= GOAL_COMPILE_S, "timing": True})
         out.append({"check": "cached start: added over the JIT off", "value": cached["over_jit_off_s"],
-                    "limit": f"<= {GOAL_CACHED_S:g} s", "met": cached["over_jit_off_s"] <= GOAL_CACHED_S, "timing": True})
+                    "limit": f"<= {GOAL_CACHED_S:g} s", "met": cached["over_jit_off_s"] <= GOAL_CACHED_S,
+                    "timing": True})
     from . import speed_sim
 
     out += speed_sim.checks([r for r in rows if r["part"] == "sim"])

@@ -173,7 +173,7 @@ def _library(doc: Document, where: str, parse, raw):
         return parse(raw, "utf-8", Path(doc.path).parent)
     except LevelError:
         raise
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - whatever the library raises is the file's fault
         raise LevelError(doc.path, f"{where} could not be read ({type(exc).__name__}: {exc})") from None
 
 

@@ -258,8 +258,9 @@ def _expand(path, base, scenario_path, params0, axes, groups, repeats, code, rec
             raise SpecError(path, "grid", f"the run {json.dumps(values)}: {e.field}: {e.problem}") from None
         for r in range(repeats):
             # the level by its contents, not its path: a moved checkout keeps its runs
-            rid = run_id({"scenario": {**data, "level": os.path.basename(base["level"])}, "scenario_sha": scenario_sha, "level_sha": level_sha,
-                          "code": code, "repeat": r, "record": record})
+            rid = run_id({"scenario": {**data, "level": os.path.basename(base["level"])},
+                          "scenario_sha": scenario_sha, "level_sha": level_sha, "code": code, "repeat": r,
+                          "record": record})
             runs.append(Run(index=len(runs), id=rid, values=values, repeat=r, data=data))
     return runs
 
