@@ -17,10 +17,10 @@ from hypothesis.extra.numpy import arrays
 from rope_sim.core.level import (MAX_MAP_TILES, Block, Level, LevelError, LevelObject, load_level,
                                  merge_tiles)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LEVELS = ROOT / "levels"
 DEFAULT = LEVELS / "default.tmx"
-FIXTURES = Path(__file__).resolve().parent / "data" / "levels"
+FIXTURES = Path(__file__).resolve().parents[1] / "data" / "levels"
 
 # ----------------------------------------------------------------------------------------------
 # helpers
@@ -1102,7 +1102,8 @@ def test_arcade_platformer_plays(tmp_path, arcade_platformer):
     from rope_sim.core.world import World
 
     # Spawn on the floor under the platform of Tiled's row 9, columns 7-10 (1 m tiles).
-    path = write(tmp_path, make_json_level(arcade_platformer, 128, (1088, 1728), {"Platforms": True}), name="level.json")
+    path = write(tmp_path, make_json_level(arcade_platformer, 128, (1088, 1728), {"Platforms": True}),
+                 name="level.json")
     world = World(load_level(path), {"rope.type": "rigid"})
     world.step(30)
     world.set_input(0, 1)
