@@ -1,7 +1,7 @@
 """The test side of the DDS tests: the sim as a subprocess (:class:`RunningSim`), and one rclpy
 probe node (:class:`Probe`).
 
-Shared by tests/test_ros_sim.py, tests/test_load_faults.py and tests/test_fuzz.py. Every process
+Shared by tests/ros/test_ros_sim.py, tests/ros/test_load_faults.py and tests/fuzz/test_fuzz.py. Every process
 runs on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on its own ROS_DOMAIN_ID. The probe is
 spun only inside its waits, on a SingleThreadedExecutor.
 """

@@ -39,7 +39,7 @@ from rope_sim.core.level import LevelError, load_level
 from rope_sim.core.scenario import ScenarioError, load_scenario, run
 from rope_sim.core.world import World
 from rope_sim.paths import find_level
-from test_load_faults import REPO, RunningSim, clock_advances, sim_env  # tests/ is on pythonpath (pytest.ini)
+from ros_probe import REPO, RunningSim, clock_advances, sim_env  # tests/ is on pythonpath (pytest.ini)
 
 DEFAULT_TMX = Path(find_level("default"))
 LEVEL = load_level(str(DEFAULT_TMX))

@@ -7,7 +7,7 @@ The two nodes are composed in one process and share one World (the rope's bodies
 avatar's pymunk space); one executor (:mod:`rope_sim.adapters.ros.spin`) runs every callback, so
 the timer, the subscriptions, the services and parameter changes never run concurrently.
 SIGINT / SIGTERM shut down cleanly (exit status 0). An invalid parameter value or a level that
-does not load at start is reported on stderr and exits with status 2. See docs/readme/ros.md.
+does not load at start is reported on stderr and exits with status 2. See docs/ros.md.
 """
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def _warm_up_kernels(kinds, log) -> None:
     ``rope_sim.core.ropes`` has no ``warm_up(kind) -> float`` (seconds taken)."""
     try:
         from rope_sim.core import ropes
-    except Exception as exc:  # never fatal: the sim runs, the first fire compiles instead
+    except Exception as exc:  # noqa: BLE001 -- never fatal: the sim runs, the first fire compiles instead
         log.warning(f"kernel warm-up skipped: {type(exc).__name__}: {exc}")
         return
     warm_up = getattr(ropes, "warm_up", None)
@@ -103,7 +103,7 @@ def _warm_up_kernels(kinds, log) -> None:
     for kind in kinds:
         try:
             took = warm_up(kind)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 -- one kind failing must not stop the others
             log.warning(f"kernel warm-up of {kind} failed: {type(exc).__name__}: {exc}")
             continue
         log.debug(f"kernels of the {kind} rope ready in {float(took):.2f} s")

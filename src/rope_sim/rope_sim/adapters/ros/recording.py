@@ -50,7 +50,7 @@ class Recording:
             else:
                 obs = RerunObserver.live(live)
             obs.on_start(world)
-        except Exception as exc:  # an optional observer must never stop the sim
+        except Exception as exc:  # noqa: BLE001 -- an optional observer must never stop the sim
             self.log.error(f"Rerun recording disabled: {type(exc).__name__}: {exc}")
             return None
         self.observer = obs
@@ -87,6 +87,6 @@ class Recording:
     def _call(self, method: str, *args, **kwargs) -> None:
         try:
             getattr(self.observer, method)(*args, **kwargs)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 -- a failing recording must not stop the sim
             self.log.error(f"Rerun recording stopped: {method} failed: {type(exc).__name__}: {exc}")
             self.observer = None

@@ -8,7 +8,8 @@ to the node's namespace; ``/clock`` is absolute):
 - publishes ``/clock``, ``avatar/odom``, ``map`` (latched), ``markers``, ``diagnostics``, ``events``.
 
 Per-step topics but ``/clock`` are built and sent only while someone subscribes (the level
-markers and ``map`` on a level change in any case, as they are latched). See docs/readme/ros.md for types, units and frames.
+markers and ``map`` on a level change in any case, as they are latched). See docs/ros.md for types,
+units and frames.
 """
 from __future__ import annotations
 

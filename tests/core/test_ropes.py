@@ -440,7 +440,7 @@ def test_a_stalled_projection_is_solved_again_from_the_other_gauss_newton_share(
     from rope_sim.bench import stability
     from rope_sim.core.ropes import chain_solver
 
-    data = np.load(Path(__file__).parent / "data" / "stalled_projection.npz")
+    data = np.load(Path(__file__).resolve().parents[1] / "data" / "stalled_projection.npz")
     xp, w = data["xp"], data["w"]
     world = stability.build("spring", {**stability.DEFAULT, "ratio": 1000}).world
     rope = world.rope

@@ -26,7 +26,7 @@ from rope_sim.core.ropes import motion_kernels as mk
 from rope_sim.core.ropes import shake_kernels as sk
 
 pytestmark = pytest.mark.skipif(not jit.ENABLED, reason="compares the compiled kernels with Python")
-PKG = Path(__file__).resolve().parents[1] / "src" / "rope_sim"
+PKG = Path(__file__).resolve().parents[2] / "src" / "rope_sim"
 
 
 def _copy(x):

@@ -13,11 +13,11 @@
   with status 0 and no traceback; an out-of-range ParameterType byte in a SetParameters request.
 - Soak: ``python -m rope_sim.tools.soak --quick`` (flat memory and counts, no drift at rest).
 
-The measured numbers are printed (``pytest -s``) and summarised in docs/readme/reliability.md.
+The measured numbers are printed (``pytest -s``) and summarised in docs/reliability.md.
 Every loop is bounded and stops by itself; everything stays on 127.0.0.1.
 
-The ROS harness is tests/ros_probe.py (also used by tests/test_fuzz.py, which imports it through
-this module).
+The ROS harness is tests/ros_probe.py (also used by tests/ros/test_ros_sim.py and
+tests/fuzz/test_fuzz.py).
 """
 from __future__ import annotations
 
@@ -35,8 +35,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_probe import (REPO, Probe, RunningSim, clock_advances, clock_s, next_domain, read,  # noqa: F401
-                       sim_env, start_sim, stop, wait_running)  # (REPO, RunningSim, ...: test_fuzz)
+from ros_probe import (Probe, RunningSim, clock_advances, clock_s, next_domain, read, sim_env, start_sim,
+                       stop, wait_running)
 
 WAIT = 20.0  # s: bounds every wait (only how long a failure takes; nothing asserts on it)
 
@@ -85,7 +85,9 @@ def test_flood_cmd_vel_and_fire_release_1000_times(tmp_path):
         pending = None  # (kind, future)
         msg = Twist()
         rtfs = []
-        diags = p.listen("/diagnostics", __import__("diagnostic_msgs.msg", fromlist=["DiagnosticArray"]).DiagnosticArray)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        diags = p.listen("/diagnostics", DiagnosticArray)
         p.spin_for(0.1)
         sim_t0 = clock_s(clock[-1]) if clock else 0.0
         t_start = time.monotonic()
