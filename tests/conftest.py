@@ -1,7 +1,9 @@
 """Shared test set-up: ROS isolation, markers, paths.
 
-- Every process the tests start stays on this host: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
-  is set for the whole session, before anything imports rclpy.
+- Every process the tests start, and this one, keeps DDS on 127.0.0.1: the session's environment
+  gets rope_sim's loopback DDS set-up (``rope_sim.adapters.ros_env.configure_dds``: the packaged
+  Fast DDS profile, ``ROPE_SIM_DDS=loopback``) before anything imports rclpy, whatever the
+  developer's shell sets.
 - ``ros_domain_id`` gives each test its own ROS_DOMAIN_ID (1..101, valid for Fast DDS), so tests
   never see each other's nodes even when two pytest runs share the machine; ``ros_env`` is the
   matching environment dict for ``subprocess.Popen(..., env=ros_env)``.
@@ -22,7 +24,6 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 PKG_DIR = REPO_ROOT / "src" / "rope_sim"
 CHROMIUM = Path("/usr/bin/chromium")
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 # Playwright must only ever use Debian's chromium; it must never download a browser.
 os.environ["PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD"] = "1"
@@ -31,6 +32,11 @@ try:  # normally installed editable by tools/setup.sh; this keeps a bare checkou
     import rope_sim  # noqa: F401
 except ImportError:  # pragma: no cover - depends on the environment
     sys.path.insert(0, str(PKG_DIR))
+
+from rope_sim.adapters.ros_env import configure_dds  # noqa: E402 - needs the path above
+
+os.environ["ROPE_SIM_DDS"] = "loopback"
+configure_dds(os.environ)
 
 try:
     from hypothesis import settings as _hyp_settings
@@ -75,16 +81,18 @@ def ros_domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
     """A ROS_DOMAIN_ID of this test's own, also set in os.environ for the test's duration."""
     domain = next(_domains)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROPE_SIM_DDS", "loopback")
+    configure_dds(os.environ)  # a test that changed the DDS variables gets them back
     return domain
 
 
 @pytest.fixture
 def ros_env(ros_domain_id: int) -> dict[str, str]:
-    """Environment for ROS subprocesses of this test: its domain, localhost only, unbuffered."""
+    """Environment for ROS subprocesses of this test: its domain, DDS on loopback, unbuffered."""
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(ros_domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROPE_SIM_DDS"] = "loopback"
+    configure_dds(env)
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"
     pythonpath = [str(PKG_DIR)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]

@@ -196,6 +196,19 @@ def test_installed_package_finds_its_share_data(colcon_ws: Path):
     assert Path(levels) == install / "share" / "rope_sim" / "levels"
 
 
+def test_installed_package_ships_the_loopback_dds_profile(colcon_ws: Path):
+    probe = ("from rope_sim.adapters import ros_env; p = ros_env.PROFILE_PATH; "
+             "print(p); print(p.is_file())")
+    result = _sourced(colcon_ws, f"{sys.executable} -c \"{probe}\"")
+    assert result.returncode == 0, result.stderr
+    path, exists = result.stdout.split()[-2:]
+    assert Path(path).is_relative_to(colcon_ws / "install" / "rope_sim"), path
+    assert exists == "True"
+    from rope_sim.adapters.ros_env import PROFILE_PATH
+
+    assert Path(path).read_bytes() == PROFILE_PATH.read_bytes()
+
+
 def test_installed_package_finds_its_share_data_without_sourcing(colcon_ws: Path):
     install = colcon_ws / "install" / "rope_sim"
     env = {k: v for k, v in os.environ.items() if k not in ("AMENT_PREFIX_PATH", "ROPE_SIM_DATA_DIR")}

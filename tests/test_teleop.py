@@ -35,16 +35,20 @@ KEY_TIMEOUT = 0.6
 # Pure-Python pieces: no ROS, no terminal
 # ---------------------------------------------------------------------------
 
-def test_ensure_loopback_env_sets_only_when_unset():
-    env = {}
-    assert ensure_loopback_env(env) == "LOCALHOST"
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": ""}
-    ensure_loopback_env(env)
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
-    assert ensure_loopback_env(env) == "SUBNET"
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+def test_ensure_loopback_env_puts_dds_on_loopback_unless_network_is_chosen(monkeypatch):
+    # Changed on purpose by issue 15 item 6: a SUBNET range no longer opts out (ROPE_SIM_DDS=network
+    # does), and LOCALHOST is carried out by the packaged Fast DDS profile. Full cases in
+    # tests/test_dds_loopback.py.
+    monkeypatch.setattr(os, "environ", dict(os.environ))  # this process's own stays as it is
+    monkeypatch.delenv("ROPE_SIM_DDS", raising=False)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    assert ensure_loopback_env().mode == "loopback"
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_loopback.xml")
+    monkeypatch.setenv("ROPE_SIM_DDS", "network")
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    assert ensure_loopback_env().mode == "network"
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
 def test_decoder_arrows_wasd_and_split_sequences():

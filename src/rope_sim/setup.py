@@ -37,6 +37,8 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*', 'tests', 'tests.*']),
+    # The loopback Fast DDS profile is read next to its module (rope_sim.adapters.ros_env).
+    package_data={'rope_sim.adapters.ros': ['*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

@@ -1,0 +1,189 @@
+"""DDS stays on 127.0.0.1 (rope_sim.adapters.ros_env and the packaged Fast DDS profile).
+
+The end-to-end tests start the real ``sim`` process and list its sockets from the kernel's
+tables (psutil, the same data as ``ss -uanp``), after a plain rclpy client (no rope_sim
+settings: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` only, as a user's ``ros2 param`` shell has)
+reached the ``/world`` parameter services, so discovery and the data paths are all open by then.
+A control run with ``ROPE_SIM_DDS=network`` shows that the listing does see sockets beyond the
+loopback interface when they exist.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import psutil
+import pytest
+
+import ros_probe
+from rope_sim.adapters import ros_env
+from rope_sim.adapters.ros_env import PROFILE_PATH, configure_dds
+
+LOOPBACK_IP = "127.0.0.1"
+
+# A client as a user's shell runs it: plain rclpy, none of rope_sim's DDS settings.
+PLAIN_CLIENT = r'''
+import json, sys, time
+import rclpy
+from rcl_interfaces.srv import GetParameters, ListParameters
+
+rclpy.init()
+node = rclpy.create_node("plain_param_client")
+def call(srv, name, req):
+    cli = node.create_client(srv, name)
+    if not cli.wait_for_service(timeout_sec=float(sys.argv[1])):
+        print(json.dumps({"error": f"{name} not available"})); sys.exit(1)
+    fut = cli.call_async(req)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+    return fut.result()
+names = call(ListParameters, "/world/list_parameters", ListParameters.Request()).result.names
+got = call(GetParameters, "/world/get_parameters", GetParameters.Request(names=["physics.rate"]))
+print(json.dumps({"names": sorted(names), "physics.rate": got.values[0].integer_value}))
+node.destroy_node(); rclpy.shutdown()
+'''
+
+
+def plain_env(domain: int) -> dict:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ros_env.PROFILE_VARS and k != ros_env.MODE_VAR}
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return env
+
+
+def sockets(pid: int) -> list[tuple[str, str, int]]:
+    """(type, local address, port) of every IPv4/IPv6 socket of process ``pid``."""
+    out = []
+    for c in psutil.Process(pid).net_connections(kind="inet"):
+        kind = "udp" if c.type == 2 else "tcp"  # SOCK_DGRAM = 2
+        out.append((kind, c.laddr.ip, c.laddr.port))
+    return sorted(out)
+
+
+def run_sim_and_list(tmp_path: Path, domain: int, mode: str, extra_env: dict | None = None):
+    """Start sim in ``mode``, reach it with the plain client; return its sockets, the client's
+    answer and the files the sim has mapped."""
+    env = ros_probe.sim_env(domain)
+    env["ROPE_SIM_DDS"] = mode
+    env.update(extra_env or {})
+    if mode == "network":
+        for var in ros_env.PROFILE_VARS:
+            env.pop(var, None)
+    log = tmp_path / f"sim_{mode}.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "rope_sim.sim"], env=env, stdout=out,
+                                stderr=subprocess.STDOUT, cwd=str(ros_probe.REPO))
+    try:
+        client = subprocess.run([sys.executable, "-c", PLAIN_CLIENT, str(ros_probe.WAIT)],
+                                env=plain_env(domain), capture_output=True, text=True,
+                                timeout=ros_probe.WAIT + 20)
+        assert client.returncode == 0, (client.stdout, client.stderr, log.read_text())
+        answer = json.loads(client.stdout.strip().splitlines()[-1])
+        assert proc.poll() is None, log.read_text()
+        maps = [m.path for m in psutil.Process(proc.pid).memory_maps()]
+        return sockets(proc.pid), answer, maps
+    finally:
+        assert ros_probe.stop(proc) == 0, log.read_text()
+
+
+# --- the environment -----------------------------------------------------------------------
+
+def test_loopback_is_the_default_and_replaces_localhost_by_the_profile():
+    for start in ({}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+                  {"ROS_AUTOMATIC_DISCOVERY_RANGE": ""}, {"ROPE_SIM_DDS": "loopback"}):
+        env = dict(start)
+        setup = configure_dds(env)
+        assert setup.mode == "loopback" and setup.notes == []
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+        for var in ros_env.PROFILE_VARS:
+            assert env[var] == str(PROFILE_PATH)
+        again = dict(env)
+        assert configure_dds(again).notes == [] and again == env  # idempotent (child processes)
+
+
+def test_loopback_drops_settings_that_widen_dds_with_a_note_each():
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4",
+           "ROS_STATIC_PEERS": "192.0.2.7", "ROS_LOCALHOST_ONLY": "1",
+           "FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my_profile.xml"}
+    notes = configure_dds(env).notes
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(PROFILE_PATH)
+    for var in ("FASTDDS_BUILTIN_TRANSPORTS", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY"):
+        assert var not in env
+    text = "\n".join(notes)
+    for var in ("SUBNET", "FASTDDS_BUILTIN_TRANSPORTS", "ROS_STATIC_PEERS", "/etc/my_profile.xml"):
+        assert var in text
+    assert all("ROPE_SIM_DDS=network" in n for n in notes)
+    off = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}
+    configure_dds(off)
+    assert off["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "OFF"  # no discovery stays no discovery
+
+
+def test_network_mode_leaves_the_ros_environment_alone():
+    env = {"ROPE_SIM_DDS": "network", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+           "ROS_STATIC_PEERS": "192.0.2.7", "FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml",
+           "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE_PATH)}  # inherited from a loopback parent
+    before = dict(env)
+    assert configure_dds(env).mode == "network"
+    del before["FASTRTPS_DEFAULT_PROFILES_FILE"]
+    assert env == before
+
+
+def test_unknown_mode_is_refused_by_name_and_changes_nothing(capsys, monkeypatch):
+    env = {"ROPE_SIM_DDS": "lan", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    with pytest.raises(ValueError, match="ROPE_SIM_DDS='lan'"):
+        configure_dds(env)
+    assert env == {"ROPE_SIM_DDS": "lan", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    monkeypatch.setenv("ROPE_SIM_DDS", "lan")
+    with pytest.raises(SystemExit) as stop:
+        ros_env.ensure_loopback_env("sim")
+    assert stop.value.code == 2
+    assert "[sim] error: ROPE_SIM_DDS='lan'" in capsys.readouterr().err
+
+
+def test_profile_whitelists_loopback_keeps_shared_memory_and_has_no_multicast():
+    ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(PROFILE_PATH).getroot()
+    kinds = {t.findtext("d:transport_id", namespaces=ns): t for t in
+             root.iterfind(".//d:transport_descriptor", ns)}
+    assert {t.findtext("d:type", namespaces=ns) for t in kinds.values()} == {"SHM", "UDPv4"}
+    udp = next(t for t in kinds.values() if t.findtext("d:type", namespaces=ns) == "UDPv4")
+    assert [a.text for a in udp.iterfind("d:interfaceWhiteList/d:address", ns)] == [LOOPBACK_IP]
+    participant = root.find(".//d:participant", ns)
+    assert participant.get("is_default_profile") == "true"
+    rtps = participant.find("d:rtps", ns)
+    assert rtps.findtext("d:useBuiltinTransports", namespaces=ns) == "false"
+    assert sorted(t.text for t in rtps.iterfind("d:userTransports/d:transport_id", ns)) == sorted(kinds)
+    assert rtps.find(".//d:metatrafficMulticastLocatorList", ns) is None
+    peers = [a.text for a in rtps.iterfind(".//d:initialPeersList//d:address", ns)]
+    assert peers == [LOOPBACK_IP]
+
+
+# --- the real process ----------------------------------------------------------------------
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_sim_binds_only_loopback_and_a_plain_client_reaches_it(tmp_path, ros_domain_id):
+    # The caller's shell says LOCALHOST, as the Makefile and the docs' commands do.
+    found, answer, maps = run_sim_and_list(tmp_path, ros_domain_id, "loopback",
+                                           {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    print("sim sockets, ROPE_SIM_DDS=loopback:", found)
+    assert "physics.rate" in answer["names"] and answer["physics.rate"] > 0
+    assert found, "the sim has no sockets at all: the listing is broken"
+    assert {ip for _, ip, _ in found} == {LOOPBACK_IP}, found
+    assert all(kind == "udp" for kind, _, _ in found), found
+    # Shared memory stays the transport between processes of this machine.
+    assert any(m.startswith("/dev/shm/fastrtps_") for m in maps), maps
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_network_mode_is_the_opt_out_and_the_listing_sees_it(tmp_path, ros_domain_id):
+    found, answer, _ = run_sim_and_list(tmp_path, ros_domain_id, "network",
+                                     {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    print("sim sockets, ROPE_SIM_DDS=network:", found)
+    assert "physics.rate" in answer["names"]
+    assert {ip for _, ip, _ in found} - {LOOPBACK_IP}, found  # 0.0.0.0 and the host's addresses
