@@ -5,9 +5,13 @@ Every test writes into tmp_path; recordings are read back with rerun.chunk.RrdRe
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import socket
 import subprocess
+import sys
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -222,6 +226,57 @@ def test_replay_reproduces_the_trajectory_bit_for_bit(recorded, tmp_path):
     assert [s["avatar"] for s in data["samples"]] == [s["avatar"] for s in result["samples"]]
 
 
+@pytest.mark.ros
+@pytest.mark.slow
+def test_replay_of_a_sim_node_recording_reports_identical(ros_domain_id, tmp_path, capsys):
+    # The node's recording starts at step 1 (no position for step 0): replay used to print
+    # "DIFFERS from the recording from step None (max 0 m)" for a bit-for-bit replay.
+    import ros_probe
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+
+    rrd, log_path = tmp_path / "node.rrd", tmp_path / "sim.log"
+    proc = ros_probe.start_sim(ros_domain_id, log_path, "-p", f"record.path:={rrd}")
+    probe = ros_probe.Probe(ros_domain_id)
+    try:
+        odom = probe.listen("/avatar/odom", Odometry)
+        assert probe.wait_for(lambda: len(odom) > 5), log_path.read_text()
+        walk = Twist()
+        walk.linear.x, walk.linear.y = 1.0, 1.0
+        for _ in range(10):
+            probe.publish("/cmd_vel", walk)
+            probe.spin_for(0.05)
+        probe.trigger("/rope/fire")  # a hit or a miss: either is recorded and replayed
+        probe.publish("/cmd_vel", Twist())
+        probe.spin_for(0.3)
+    finally:
+        probe.close()
+        assert ros_probe.stop(proc) == 0, log_path.read_text()
+    rec = replay_mod.read_recording(str(rrd))
+    assert 0 not in rec.positions and len(rec.positions) > 20  # the node's shape of recording
+    out, js = tmp_path / "replay.rrd", tmp_path / "replay.json"
+    assert replay_mod.main([str(rrd), "--out", str(out), "--json", str(js)]) == 0
+    err = capsys.readouterr().err
+    assert "identical to the recording" in err and "DIFFERS" not in err, err
+    data = json.loads(js.read_text())
+    assert data["identical"] is True and data["compared_steps"] == len(rec.positions)
+    assert replay_mod.read_recording(str(out)).positions.items() >= rec.positions.items()
+
+
+def test_compare_names_what_differs():
+    same = {1: (0.0, 1.0), 2: (0.5, 1.0)}
+    assert replay_mod.compare({0: (0.0, 0.0), **same}, same)["identical"] is True
+    moved = replay_mod.compare({1: (0.0, 1.0), 2: (0.5, 1.5)}, same)
+    assert moved["identical"] is False and moved["first_divergent_step"] == 2
+    assert moved["max_divergence"] == pytest.approx(0.5)
+    assert "from step 2" in replay_mod.verdict(moved)
+    short = replay_mod.compare({1: (0.0, 1.0)}, same)
+    assert short["identical"] is False and short["unreplayed_steps"] == 1
+    assert "not replayed" in replay_mod.verdict(short)
+    empty = replay_mod.compare({0: (0.0, 0.0)}, {})
+    assert empty["identical"] is False and "no avatar positions" in replay_mod.verdict(empty)
+
+
 def test_replay_of_a_replay_is_identical_too(recorded, tmp_path):
     first, second = tmp_path / "r1.rrd", tmp_path / "r2.rrd"
     assert replay_mod.main([str(recorded[0]), "--out", str(first)]) == 0
@@ -290,7 +345,7 @@ def test_demo_records_one_file_with_every_rope_type(tmp_path, capsys):
     out = tmp_path / "demo.rrd"
     assert demo.main(["--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert f"rerun {out}" in printed
+    _assert_viewer_command_works_here(printed, out)
     names = replay_mod.read_recording(str(out)).recordings
     assert sorted(names) == ["demo_rigid", "demo_spring", "demo_straight"]
     results = json.loads((tmp_path / "demo.json").read_text())["runs"]
@@ -313,6 +368,34 @@ def test_demo_records_one_file_with_every_rope_type(tmp_path, capsys):
     assert replay_mod.main([str(out), "--recording", "demo_rigid", "--out", str(tmp_path / "r.rrd"),
                             "--json", str(tmp_path / "r.json")]) == 0
     assert json.loads((tmp_path / "r.json").read_text())["identical"] is True
+
+
+def _assert_viewer_command_works_here(printed: str, out, cwd=None):
+    """The demo's last line names a viewer this shell can start (from the folder it ran in)."""
+    import shlex
+
+    line = [ln for ln in printed.splitlines() if ln.startswith("open it with:")][-1]
+    argv = shlex.split(line.split(":", 1)[1])
+    assert argv[-1] == str(out)
+    exe = argv[0]
+    if os.sep in exe:
+        assert os.access(os.path.join(cwd or os.getcwd(), exe), os.X_OK), line
+    else:
+        assert shutil.which(exe), f"{line!r}: {exe} is not on PATH"
+
+
+def test_demo_viewer_command_works_from_the_repo_root_without_an_activated_venv(
+        repo_root, monkeypatch, tmp_path):
+    # `make demo` runs .venv/bin/python without putting .venv/bin on PATH.
+    from rope_sim import demo
+
+    monkeypatch.chdir(repo_root)
+    monkeypatch.setenv("PATH", "/usr/bin:/bin")
+    out = "artifacts/demo.rrd"
+    cmd = demo.viewer_command(out)
+    _assert_viewer_command_works_here(f"open it with:  {cmd}", out, str(repo_root))
+    if Path(sys.prefix) == repo_root / ".venv":  # tools/setup.sh's environment
+        assert cmd == ".venv/bin/rerun artifacts/demo.rrd"
 
 
 @pytest.mark.parametrize("name", ["demo_spring", "demo_rigid", "demo_straight", "hang_still",

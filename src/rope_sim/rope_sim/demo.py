@@ -3,7 +3,8 @@
 Runs the ``scenarios/demo_*.yaml`` files headless -- the avatar walks, jumps, fires, swings, reels
 and lets go on each rope type (spring, rigid, straight) in the default level -- and records them
 into ONE Rerun file, one recording per scenario (pick one in the viewer's Recordings panel), plus
-the JSON results (summary and events of each run) beside it. Open it with ``rerun artifacts/demo.rrd``.
+the JSON results (summary and events of each run) beside it. It ends by printing the command that
+opens the file in the viewer from where it was run (e.g. ``.venv/bin/rerun artifacts/demo.rrd``).
 
 No window, no ROS, no network: only files under the output folder are written.
 """
@@ -13,6 +14,7 @@ import argparse
 import glob
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -37,6 +39,25 @@ def _rerun_cli() -> str | None:
     except ImportError:
         pass
     return shutil.which("rerun")
+
+
+def viewer_command(path: str) -> str:
+    """A shell command that opens ``path`` in the Rerun viewer, typed in the current folder.
+
+    The viewer comes with rerun-sdk into this interpreter's environment (``.venv/bin``), which
+    is usually not on PATH: then the command names it by its path.
+    """
+    here = os.path.join(sys.prefix, "bin", "rerun")
+    found = shutil.which("rerun")
+    if os.access(here, os.X_OK) and not (found and os.path.samefile(found, here)):
+        rel = os.path.relpath(here)
+        exe = rel if not rel.startswith("..") else here
+        exe = exe if os.sep in exe else os.path.join(".", exe)
+    elif found:
+        exe = "rerun"
+    else:
+        return f"{shlex.quote(sys.executable)} -m rerun {shlex.quote(path)}"
+    return f"{shlex.quote(exe)} {shlex.quote(path)}"
 
 
 def merge_recordings(parts: list[str], out: str) -> None:
@@ -136,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\n".join(lines))
     print(f"recording: {out}  (one recording per scenario: pick one in the viewer's Recordings panel)")
     print(f"results:   {json_path}")
-    print(f"open it with:  rerun {out}")
+    print(f"open it with:  {viewer_command(out)}")
     return 0
 
 

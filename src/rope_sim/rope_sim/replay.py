@@ -273,16 +273,45 @@ def replay(rec: Recorded, overrides: dict[str, Any] | None = None, out: str | No
             samples.append(world.sample())
     if observer:
         observer.on_end(world)
-    common = [s for s in positions if s in rec.positions]
-    diverged = [s for s in common if positions[s] != rec.positions[s]]
-    max_div = max((math.dist(positions[s], rec.positions[s]) for s in common), default=0.0)
     return {
         "source": os.path.abspath(rec.path), "recording": rec.name, "overrides": overrides,
         "params": dict(params), "level": level_path, "steps": world.steps, "sim_seconds": world.t,
-        "identical": not diverged and len(common) == len(positions),
-        "first_divergent_step": diverged[0] if diverged else None,
-        "max_divergence": max_div, "warnings": warnings, "events": events, "samples": samples,
+        **compare(positions, rec.positions),
+        "warnings": warnings, "events": events, "samples": samples,
     }
+
+
+def compare(replayed: dict[int, tuple], recorded: dict[int, tuple]) -> dict:
+    """Replayed against recorded avatar positions, over the steps the recording holds.
+
+    A recording need not hold every step (the sim node's has none for step 0, the state before
+    its first step), so identical means: at least one recorded step, every recorded step
+    replayed, and every one of them equal bit for bit.
+    """
+    common = sorted(s for s in recorded if s in replayed)
+    diverged = [s for s in common if replayed[s] != recorded[s]]
+    missing = sorted(s for s in recorded if s not in replayed)
+    return {
+        "identical": bool(common) and not diverged and not missing,
+        "compared_steps": len(common),
+        "first_divergent_step": diverged[0] if diverged else None,
+        "unreplayed_steps": len(missing),
+        "max_divergence": max((math.dist(replayed[s], recorded[s]) for s in common), default=0.0),
+    }
+
+
+def verdict(result: dict) -> str:
+    """The one-line comparison ``main`` prints for a replay without ``--set``."""
+    n = result["compared_steps"]
+    if result["identical"]:
+        return f"identical to the recording (all {n} recorded steps, bit for bit)"
+    if result["first_divergent_step"] is not None:
+        return (f"DIFFERS from the recording from step {result['first_divergent_step']} "
+                f"(max {result['max_divergence']:.3g} m over {n} recorded steps)")
+    if result["unreplayed_steps"]:
+        return (f"DIFFERS from the recording: {result['unreplayed_steps']} recorded steps lie "
+                f"beyond the recorded inputs and were not replayed")
+    return "not compared: the recording holds no avatar positions"
 
 
 def _pin(cmds: dict, overrides: dict) -> dict:
@@ -363,14 +392,11 @@ def main(argv: list[str] | None = None) -> int:
     for w in result["warnings"]:
         print(f"replay: warning: {w}", file=sys.stderr)
     if overrides:
-        verdict = (f"what-if {', '.join(f'{k}={v}' for k, v in overrides.items())}: "
+        line = (f"what-if {', '.join(f'{k}={v}' for k, v in overrides.items())}: "
                    f"max distance to the recorded avatar {result['max_divergence']:.3f} m")
-    elif result["identical"]:
-        verdict = "identical to the recording (every step, bit for bit)"
     else:
-        verdict = (f"DIFFERS from the recording from step {result['first_divergent_step']} "
-                   f"(max {result['max_divergence']:.3g} m)")
-    print(f"replay: {result['steps']} steps of {rec.name or os.path.basename(args.recording)}: {verdict}; "
+        line = verdict(result)
+    print(f"replay: {result['steps']} steps of {rec.name or os.path.basename(args.recording)}: {line}; "
           f"wrote {args.out}", file=sys.stderr)
     return 0
 
