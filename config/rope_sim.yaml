@@ -43,3 +43,7 @@ rope:
       damping: 200.0  # N·s, 0 … 1e+06; live
       reel_speed: 2.0  # m/s, 0 … 20; live
       break_tension: 0.0  # N, 0 … 1e+07; live
+teleop_keyboard:
+  ros__parameters:
+    rate: 20.0  # Hz, 1 … 100; live
+    key_timeout: 0.6  # s, 0.05 … 5; live

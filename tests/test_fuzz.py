@@ -482,7 +482,7 @@ def _ros_value(kind: int):
 
 @st.composite
 def ros_param(draw):
-    spec = draw(st.sampled_from(P.PARAMS))
+    spec = draw(st.sampled_from([s for s in P.PARAMS if s.node in ("world", "rope")]))  # the sim's
     kind = draw(st.integers(0, 9))  # every valid ParameterType (99 etc.: see test_load_faults)
     ros_type = {float: 3, int: 2, str: 4, bool: 1}[spec.type]
     if draw(st.booleans()):

@@ -1,4 +1,5 @@
-"""Tests of the keyboard teleop (rope_sim.teleop_keyboard) and rope_sim.adapters.ros_env.
+"""Tests of the keyboard teleop (rope_sim.teleop_keyboard, adapters/keyboard.py, adapters/ros/teleop_node.py)
+and rope_sim.adapters.ros_env.
 
 The end-to-end tests run the teleop in a pseudo-terminal, type keys into the
 pty master, and check what a fake sim (an rclpy node named ``rope`` in this
@@ -23,8 +24,8 @@ from pathlib import Path
 import pytest
 
 from rope_sim.adapters.ros_env import ensure_loopback_env
-from rope_sim.teleop_keyboard import (DOWN, FIRE, JUMP, LEFT, QUIT, RIGHT, TYPE_RIGID, UP, HoldState,
-                                      KeyDecoder)
+from rope_sim.adapters.keyboard import (DOWN, FIRE, JUMP, LEFT, QUIT, RIGHT, TYPE_RIGID, UP, HoldState,
+                                        KeyDecoder)
 
 PKG_DIR = Path(__file__).resolve().parents[1] / "src" / "rope_sim"
 
@@ -419,13 +420,27 @@ def test_signals_exit_cleanly_and_restore_terminal(sim, teleop, sig):
 
 
 @pytest.mark.ros
-def test_exception_path_restores_terminal(ros_env):
-    # An out-of-range parameter makes the node constructor raise after raw mode was entered.
+def test_invalid_parameter_exits_2_with_its_name_and_restores_terminal(ros_env):
+    # Changed on purpose (issue 15, parameters from the table): an out-of-range override used to end
+    # in a traceback from the node constructor; now it is a one-line error naming the parameter.
     t = PtyTeleop(ros_env, ("-p", "rate:=1000.0"))
+    try:
+        assert t.wait_exit() == 2, t.output
+        assert t.wait_output("parameter 'rate'", timeout=5.0) and "maximum 100" in t.output, t.output
+        assert "Traceback" not in t.output, t.output
+        assert t.attrs_now() == t.attrs_before
+    finally:
+        t.close()
+
+
+@pytest.mark.ros
+def test_exception_path_restores_terminal(ros_env):
+    # An unexpected failure after raw mode was entered (rclpy.init refuses the domain id).
+    t = PtyTeleop(dict(ros_env, ROS_DOMAIN_ID="not-a-number"), ())
     try:
         rc = t.wait_exit()
         assert rc not in (0, 2), t.output
-        assert t.wait_output("rate", timeout=5.0)
+        assert t.wait_output("ROS_DOMAIN_ID", timeout=5.0), t.output
         assert "Traceback" in t.output, t.output
         assert t.attrs_now() == t.attrs_before
     finally:
@@ -457,3 +472,15 @@ def test_parameters_have_ranges_and_apply_at_run_time(sim, teleop):
     res = call(client.set_parameters([Parameter("key_timeout", value=0.8)]))
     assert res.results[0].successful
     assert t.wait_output("key_timeout: 0.8 s", timeout=5.0), t.output
+
+
+@pytest.mark.ros
+def test_teleop_and_this_test_process_bind_only_loopback(sim, teleop):
+    from test_dds_loopback import LOOPBACK_IP, sockets
+
+    t = teleop()
+    assert press_until(t, b"x", lambda: sim.fire_calls > 0), t.output  # discovery and data both ran
+    for who, pid in (("teleop_keyboard", t.proc.pid), ("the test process", os.getpid())):
+        found = [s for s in sockets(pid) if s[0] == "udp"]  # (pytest's own TCP: none expected either)
+        assert found, f"{who} has no UDP sockets: the listing is broken"
+        assert {ip for _, ip, _ in sockets(pid)} == {LOOPBACK_IP}, (who, sockets(pid))

@@ -51,7 +51,7 @@ class ParamSpec:
     unit: str
     description: str
     applies: str = "live"  # live | next_rope | reset
-    node: str = "world"  # world | rope: the ROS node that owns it
+    node: str = "world"  # world | rope | teleop_keyboard: the ROS node that owns it
     scope: str = "core"  # core | ros
     min: float | None = None
     max: float | None = None
@@ -148,6 +148,13 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("record.live", _S, "", "",
               "Stream to a Rerun viewer: '' (off), 'serve' (gRPC server on 127.0.0.1), or rerun+http://127.0.0.1:PORT/proxy.",
               applies="start", scope="ros"),
+    # --- the keyboard teleop node (rope_sim.teleop_keyboard) ------------------
+    ParamSpec("rate", _F, 20.0, "Hz", "Publish rate of /cmd_vel while a key is held.",
+              node="teleop_keyboard", scope="ros", min=1.0, max=100.0),
+    ParamSpec("key_timeout", _F, 0.6, "s",
+              "A key counts as released when no auto-repeat of it arrived for this long; keep it above "
+              "the terminal's initial auto-repeat delay (about 0.5 s).",
+              node="teleop_keyboard", scope="ros", min=0.05, max=5.0),
 )
 
 SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMS}

@@ -23,6 +23,7 @@ from rope_sim.core import params as P
 
 __all__ = [
     "NODE_NAMES",
+    "SIM_NODES",
     "specs_for",
     "descriptor_for",
     "describe_text",
@@ -33,7 +34,8 @@ __all__ = [
     "main",
 ]
 
-NODE_NAMES = ("world", "rope")
+NODE_NAMES = ("world", "rope", "teleop_keyboard")
+SIM_NODES = ("world", "rope")  # the nodes of the ``sim`` process
 
 _APPLIES_TEXT = {
     "live": "live (next step, also on the rope that exists now)",
@@ -43,7 +45,7 @@ _APPLIES_TEXT = {
 
 
 def specs_for(node: str) -> tuple[P.ParamSpec, ...]:
-    """The table rows owned by ``node`` ('world' or 'rope'), in table order."""
+    """The table rows owned by ``node`` (one of NODE_NAMES), in table order."""
     if node not in NODE_NAMES:
         raise ValueError(f"unknown node {node!r}; expected one of {', '.join(NODE_NAMES)}")
     return tuple(p for p in P.PARAMS if p.node == node)
