@@ -282,6 +282,39 @@ def test_find_level_accepts_names_and_paths(tmp_path: Path, monkeypatch: pytest.
         paths.repo_or_share_dir("bogus")
 
 
+def test_one_level_rule_for_sim_scenarios_and_replay(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    from rope_sim.adapters.ros.sim_core import resolve_level
+    from rope_sim.core.scenario import ScenarioError, parse_scenario
+
+    default = (REPO / "levels" / "default.tmx").resolve()
+    (tmp_path / "maps").mkdir()
+    mine = tmp_path / "maps" / "mine.tmx"
+    mine.write_bytes(default.read_bytes())
+    scenario = str(tmp_path / "s.yaml")
+    # A name: the shipped level, for all of them.
+    assert paths.find_level("default", relative_to=tmp_path) == default
+    assert parse_scenario({"level": "default", "duration": 1}, scenario).level_path == str(default)
+    assert Path(resolve_level("default").path).resolve() == default
+    # A relative path: to the scenario's folder in a scenario, to the current folder elsewhere.
+    assert parse_scenario({"level": "maps/mine.tmx", "duration": 1}, scenario).level_path == str(mine)
+    monkeypatch.chdir(tmp_path)
+    assert paths.find_level("maps/mine.tmx") == mine
+    assert Path(resolve_level("maps/mine.tmx").path).resolve() == mine
+    elsewhere = tmp_path / "other"
+    elsewhere.mkdir()
+    with pytest.raises(ScenarioError, match="field 'level'.*no such file"):
+        parse_scenario({"level": "maps/mine.tmx", "duration": 1}, str(elsewhere / "s.yaml"))
+    # A path is only that file, never a shipped level of the same name; a folder is no level.
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        paths.find_level("nowhere/default.tmx")
+    with pytest.raises(FileNotFoundError, match="not a file"):
+        paths.find_level("maps")
+    with pytest.raises(ValueError, match="no such file"):
+        resolve_level("nowhere/default.tmx")
+    with pytest.raises(FileNotFoundError, match="empty"):
+        paths.find_level("  ")
+
+
 # --- launch file ----------------------------------------------------------------------------
 
 class _Recorder:

@@ -188,6 +188,51 @@ def test_live_spec_only_loopback():
     assert isinstance(parse_live_spec("rerun+http://127.0.0.1:9/proxy"), rr.GrpcSink)
 
 
+LIVE_SPECS = ["serve", "serve:9877", " serve ", "serve:99999", "serve:0", "serve:", "serve:-1",
+              "serve:notaport", "rerun+http://127.0.0.1:9876/proxy", "rerun+https://localhost:9/proxy",
+              "rerun://127.0.0.1:9/proxy", "rerun+http://[::1]:9876/proxy",
+              "rerun+http://127.0.0.1:99999/proxy", "rerun+http://0.0.0.0:9876/proxy",
+              "rerun+http://127.0.0.1:9876/other", "rerun+http://127.0.0.1:9876", "tcp://127.0.0.1:1",
+              "rerun+http://127.0.0.1.evil.example:9876/proxy", "", "yes"]
+
+
+@pytest.mark.parametrize("spec", LIVE_SPECS)
+def test_the_sim_check_and_the_sink_agree_on_record_live(spec):
+    # Two validators used to disagree (serve:99999 passed the sim's check, then failed in Rerun).
+    from rope_sim.adapters.ros.sim_core import check_live_spec
+
+    problem = check_live_spec(spec)
+    if problem is None:
+        assert parse_live_spec(spec) is not None
+    else:
+        assert "record.live" in problem
+        with pytest.raises(ValueError, match="record.live"):
+            parse_live_spec(spec)
+    assert (problem is None) == (spec.strip() in (
+        "serve", "serve:9877", "rerun+http://127.0.0.1:9876/proxy", "rerun+https://localhost:9/proxy",
+        "rerun://127.0.0.1:9/proxy", "rerun+http://[::1]:9876/proxy"))
+
+
+@pytest.mark.ros
+def test_sim_reports_a_bad_live_port_by_its_parameter(ros_domain_id, tmp_path):
+    import time as _time
+
+    import ros_probe
+
+    log_path = tmp_path / "sim.log"
+    proc = ros_probe.start_sim(ros_domain_id, log_path, "-p", "record.live:=serve:99999")
+    try:
+        deadline = _time.monotonic() + ros_probe.WAIT
+        while "physics" not in log_path.read_text() and _time.monotonic() < deadline:
+            assert proc.poll() is None, log_path.read_text()
+            _time.sleep(0.1)
+    finally:
+        assert ros_probe.stop(proc) == 0, log_path.read_text()
+    log = log_path.read_text()
+    assert "not streaming to a viewer: record.live 'serve:99999'" in log and "65535" in log, log
+    assert "Rerun recording disabled" not in log, log
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -93,18 +93,28 @@ def list_levels() -> list[str]:
     return sorted(p.name for p in repo_or_share_dir("levels").glob("*" + LEVEL_SUFFIX))
 
 
-def find_level(name_or_path: str | os.PathLike[str]) -> Path:
-    """Resolve a level given as a path, a file name in ``levels/`` or a bare name.
+def find_level(name_or_path: str | os.PathLike[str], relative_to: str | os.PathLike[str] | None = None) -> Path:
+    """The one rule that turns a level name or path into its file (sim, scenarios, replay).
 
-    ``'default'``, ``'default.tmx'`` and ``'/abs/or/rel/path/default.tmx'`` all work. Raises
-    FileNotFoundError listing the shipped levels when nothing matches.
+    - a path (absolute, ``~``, or relative: to ``relative_to`` when given, e.g. the folder of the
+      scenario naming it, else to the current folder) that is a file;
+    - else a name without a folder part, looked up in the package's ``levels/``: ``'default'``
+      and ``'default.tmx'`` both find ``levels/default.tmx``.
+
+    Raises FileNotFoundError saying what was tried (and which levels are shipped).
     """
     raw = os.fspath(name_or_path)
-    if not raw:
+    if not raw.strip():
         raise FileNotFoundError("empty level name")
-    as_path = Path(raw).expanduser()
-    if as_path.is_file():
-        return as_path.resolve()
+    path = Path(raw).expanduser()
+    if relative_to is not None and not path.is_absolute():
+        path = Path(relative_to) / path
+    if path.is_file():
+        return path.resolve()
+    if path.exists():
+        raise FileNotFoundError(f"level {raw!r}: {path} is not a file")
+    if os.sep in raw or "/" in raw:  # a path, not a name: only that file is meant
+        raise FileNotFoundError(f"level {raw!r}: no such file {path}")
     levels = repo_or_share_dir("levels")
     names = [raw] if raw.endswith(LEVEL_SUFFIX) else [raw + LEVEL_SUFFIX, raw]
     for name in names:
@@ -113,4 +123,4 @@ def find_level(name_or_path: str | os.PathLike[str]) -> Path:
             return candidate.resolve()
     shipped = ", ".join(list_levels()) or "none"
     raise FileNotFoundError(
-        f"level {raw!r} not found as a path nor in {levels} (shipped: {shipped})")
+        f"level {raw!r} not found: no file {path}, nor in {levels} (shipped: {shipped})")

@@ -184,15 +184,16 @@ class _Source:
 
 
 def _find_level(meta: dict, source: str) -> str:
-    path = meta.get("level") or ""
-    if path and os.path.isfile(path):
-        return path
-    try:
-        from .paths import find_level
+    """The recorded level file; if it moved, the shipped level of the same file name."""
+    from .paths import find_level
 
-        return str(find_level(os.path.basename(path) or "default.tmx"))
-    except FileNotFoundError:
-        raise ReplayError(f"{source}: the recorded level {path!r} no longer exists") from None
+    path = meta.get("level") or ""
+    for candidate in (path, os.path.basename(path) or "default.tmx"):
+        try:
+            return str(find_level(candidate))
+        except FileNotFoundError:
+            continue
+    raise ReplayError(f"{source}: the recorded level {path!r} no longer exists")
 
 
 def replay(rec: Recorded, overrides: dict[str, Any] | None = None, out: str | None = None,

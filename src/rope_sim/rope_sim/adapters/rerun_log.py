@@ -40,6 +40,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .live_target import parse_live_target
+
 __all__ = [
     "APPLICATION_ID",
     "AIM_SECONDS",
@@ -56,8 +58,6 @@ __all__ = [
 APPLICATION_ID = "rope_sim"
 META_FORMAT = "rope_sim.recording/1"
 AIM_SECONDS = 0.3  # how long the aim line stays visible after a fire (as in the seed)
-DEFAULT_SERVE_PORT = 9876
-LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
 
 # Colours (RGBA). The 2D view's background is light, as in the prototype: black blocks.
 BACKGROUND = (236, 236, 232)
@@ -119,32 +119,12 @@ class RecordingError(OSError):
 
 # --- sinks -------------------------------------------------------------------------------------
 def parse_live_spec(spec: str):
-    """A live sink for ``spec``: 'serve', 'serve:PORT' or 'rerun+http://127.0.0.1:PORT/proxy'.
-
-    Only loopback is ever bound or targeted. Raises ValueError for anything else.
-    """
-    spec = (spec or "").strip()
-    if spec == "serve" or spec.startswith("serve:"):
-        port = DEFAULT_SERVE_PORT
-        if spec.startswith("serve:"):
-            try:
-                port = int(spec.split(":", 1)[1])
-            except ValueError:
-                raise ValueError(f"live spec {spec!r}: expected serve:PORT with an integer port") from None
-            if not 0 < port < 65536:
-                raise ValueError(f"live spec {spec!r}: port out of range")
-        return rr.GrpcServerSink(bind_ip="127.0.0.1", port=port)
-    for scheme in ("rerun+http://", "rerun://"):
-        if spec.startswith(scheme):
-            rest = spec[len(scheme):]
-            hostport, _, path = rest.partition("/")
-            host = hostport.rsplit(":", 1)[0] if hostport.count(":") == 1 or hostport.startswith("[") else hostport
-            if host not in LOOPBACK_HOSTS:
-                raise ValueError(f"live spec {spec!r}: only a viewer on 127.0.0.1 may be targeted")
-            if path != "proxy":
-                raise ValueError(f"live spec {spec!r}: the URL must end in /proxy")
-            return rr.GrpcSink(spec)
-    raise ValueError(f"live spec {spec!r}: expected 'serve', 'serve:PORT' or rerun+http://127.0.0.1:PORT/proxy")
+    """The Rerun sink for ``record.live`` (see :mod:`rope_sim.adapters.live_target` for what is
+    accepted): only loopback is ever bound or targeted. Raises ValueError for anything else."""
+    target = parse_live_target(spec)
+    if target.serve_port is not None:
+        return rr.GrpcServerSink(bind_ip="127.0.0.1", port=target.serve_port)
+    return rr.GrpcSink(target.url)
 
 
 def _file_sink(path: str | os.PathLike[str]):

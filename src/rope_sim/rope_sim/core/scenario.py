@@ -104,17 +104,15 @@ def _params(path, name, value) -> dict:
     return dict(value)
 
 
-def resolve_level(scenario_path: str, level: str) -> str:
-    """A level path relative to the scenario file, absolute, or a name in levels/."""
-    base = os.path.dirname(os.path.abspath(scenario_path))
-    candidate = level if os.path.isabs(level) else os.path.join(base, level)
-    if os.path.exists(candidate) or os.sep in level or "/" in level:
-        return os.path.normpath(candidate)
+def _level_file(scenario_path: str, level: str) -> str:
+    """The scenario's level (rope_sim.paths.find_level: relative to the scenario file, or a name
+    in levels/); ScenarioError naming the field when there is none."""
+    from ..paths import find_level
+
     try:
-        from ..paths import find_level
-        return find_level(level)
-    except Exception:  # noqa: BLE001 - fall through to the plain path: load_level names it
-        return os.path.normpath(candidate)
+        return str(find_level(level, relative_to=os.path.dirname(os.path.abspath(scenario_path))))
+    except (FileNotFoundError, OSError) as e:
+        raise ScenarioError(scenario_path, "level", str(e)) from None
 
 
 def parse_scenario(data: Any, path: str) -> Scenario:
@@ -176,7 +174,7 @@ def parse_scenario(data: Any, path: str) -> Scenario:
                                  _bool(path, f"{name}.jump", entry.get("jump", False)),
                                  _bool(path, f"{name}.fire", entry.get("fire", False)),
                                  _bool(path, f"{name}.release", entry.get("release", False)), changes))
-    return Scenario(path=path, level_path=resolve_level(path, data["level"]), duration=duration,
+    return Scenario(path=path, level_path=_level_file(path, data["level"]), duration=duration,
                     params=params, inputs=tuple(inputs), avatar_start=avatar_start, rope_anchor=anchor,
                     sample_rate=sample_rate, description=description)
 

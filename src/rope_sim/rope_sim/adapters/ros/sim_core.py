@@ -23,12 +23,10 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
-from urllib.parse import urlparse
 
 from rope_sim.core import params as P
 from rope_sim.core.level import Level, LevelError, load_level
@@ -127,9 +125,6 @@ class InputWatchdog:
 
 # --- recording settings --------------------------------------------------------------------------
 
-_LOOPBACK_HOSTS = {"127.0.0.1", "localhost", "::1"}
-
-
 def check_record_path(path: str) -> str | None:
     """Why ``record.path`` cannot be written, or None (nothing is created here)."""
     p = os.path.abspath(os.path.expanduser(path))
@@ -146,15 +141,10 @@ def check_record_path(path: str) -> str | None:
 
 
 def check_live_spec(spec: str) -> str | None:
-    """Why ``record.live`` is unusable, or None: 'serve' or a rerun+http URL on the loopback."""
-    if spec == "serve" or re.fullmatch(r"serve:\d{1,5}", spec):
-        return None
-    url = urlparse(spec)
-    if url.scheme not in ("rerun+http", "rerun+https", "rerun"):
-        return f"record.live {spec!r}: expected 'serve', 'serve:PORT' or rerun+http://127.0.0.1:PORT/proxy"
-    if (url.hostname or "") not in _LOOPBACK_HOSTS:
-        return f"record.live {spec!r}: only viewers on this machine (127.0.0.1) are allowed"
-    return None
+    """Why ``record.live`` is unusable, or None (the one check: adapters/live_target.py)."""
+    from rope_sim.adapters.live_target import live_problem
+
+    return live_problem(spec)
 
 
 def resolve_level(name: str) -> Level:
