@@ -47,10 +47,13 @@ node.destroy_node(); rclpy.shutdown()
 '''
 
 
-def plain_env(domain: int) -> dict:
+def plain_env(domain: int, discovery_range: str | None = "LOCALHOST") -> dict:
+    """A user's shell: no rope_sim settings, the given range (None: unset, ROS's default)."""
     env = {k: v for k, v in os.environ.items()
-           if k not in ros_env.PROFILE_VARS and k != ros_env.MODE_VAR}
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+           if k not in ros_env.PROFILE_VARS and k not in (ros_env.MODE_VAR, ros_env.RANGE_VAR)}
+    env["ROS_DOMAIN_ID"] = str(domain)
+    if discovery_range is not None:
+        env[ros_env.RANGE_VAR] = discovery_range
     return env
 
 
@@ -63,7 +66,8 @@ def sockets(pid: int) -> list[tuple[str, str, int]]:
     return sorted(out)
 
 
-def run_sim_and_list(tmp_path: Path, domain: int, mode: str, extra_env: dict | None = None):
+def run_sim_and_list(tmp_path: Path, domain: int, mode: str, extra_env: dict | None = None,
+                     client_range: str | None = "LOCALHOST"):
     """Start sim in ``mode``, reach it with the plain client; return its sockets, the client's
     answer and the files the sim has mapped."""
     env = ros_probe.sim_env(domain)
@@ -78,7 +82,7 @@ def run_sim_and_list(tmp_path: Path, domain: int, mode: str, extra_env: dict | N
                                 stderr=subprocess.STDOUT, cwd=str(ros_probe.REPO))
     try:
         client = subprocess.run([sys.executable, "-c", PLAIN_CLIENT, str(ros_probe.WAIT)],
-                                env=plain_env(domain), capture_output=True, text=True,
+                                env=plain_env(domain, client_range), capture_output=True, text=True,
                                 timeout=ros_probe.WAIT + 20)
         assert client.returncode == 0, (client.stdout, client.stderr, log.read_text())
         answer = json.loads(client.stdout.strip().splitlines()[-1])
@@ -166,10 +170,12 @@ def test_profile_whitelists_loopback_keeps_shared_memory_and_has_no_multicast():
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_sim_binds_only_loopback_and_a_plain_client_reaches_it(tmp_path, ros_domain_id):
-    # The caller's shell says LOCALHOST, as the Makefile and the docs' commands do.
+@pytest.mark.parametrize("client_range", ["LOCALHOST", None], ids=["client_localhost", "client_default"])
+def test_sim_binds_only_loopback_and_a_plain_client_reaches_it(tmp_path, ros_domain_id, client_range):
+    # The sim's shell says LOCALHOST, as the Makefile and the docs' commands do; the client's
+    # shell has LOCALHOST or nothing at all (ROS's default range).
     found, answer, maps = run_sim_and_list(tmp_path, ros_domain_id, "loopback",
-                                           {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+                                           {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}, client_range)
     print("sim sockets, ROPE_SIM_DDS=loopback:", found)
     assert "physics.rate" in answer["names"] and answer["physics.rate"] > 0
     assert found, "the sim has no sockets at all: the listing is broken"

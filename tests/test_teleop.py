@@ -448,6 +448,12 @@ def test_exception_path_restores_terminal(ros_env):
 
 
 @pytest.mark.ros
+def test_an_integer_rate_is_taken_as_a_float(sim, teleop):
+    t = teleop("-p", "rate:=30")
+    assert "/cmd_vel at 30 Hz" in t.output, t.output
+
+
+@pytest.mark.ros
 def test_parameters_have_ranges_and_apply_at_run_time(sim, teleop):
     from rcl_interfaces.srv import DescribeParameters
     from rclpy.parameter import Parameter
