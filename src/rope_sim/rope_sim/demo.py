@@ -118,12 +118,6 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         try:
             res = run(scn, [ob])
-        except NotImplementedError as e:  # a rope model still being written
-            ob.close()
-            os.remove(part)
-            lines.append(f"  {name:<14} skipped: {e}")
-            results.append({"scenario": os.path.abspath(scn.path), "skipped": str(e)})
-            continue
         except ScenarioError as e:
             ob.close()
             print(f"demo: error: {e}", file=sys.stderr)
@@ -140,9 +134,6 @@ def main(argv: list[str] | None = None) -> int:
                      + f"; avatar ends at ({end['x']:.2f}, {end['y']:.2f}) m")
         results.append({"name": name, "description": scn.description.strip(), **res,
                         "logging": {"step_wall_seconds": ob.step_seconds, "log_wall_seconds": ob.log_seconds}})
-    if not parts:
-        print("demo: error: every scenario was skipped", file=sys.stderr)
-        return 1
     try:
         merge_recordings(parts, out)
         tmp = json_path + ".tmp"

@@ -259,8 +259,6 @@ def replay(rec: Recorded, overrides: dict[str, Any] | None = None, out: str | No
         except ParamError as e:
             warnings.append(f"step {s}: recorded parameter change rejected: {e}")
             world.set_input(*cmds["move"], cmds["jump"])
-        except NotImplementedError as e:
-            raise ReplayError(f"step {s}: {e}") from None
         world.step()
         new_events = world.pop_events()
         events.extend(new_events)
