@@ -81,6 +81,7 @@ def _run(ros, fd: int, wake_fd: int, hangup: _Hangup) -> int:
     try:
         terminal.enter()
         with ros:
+            from rope_sim.adapters.ros.spin import make_executor
             from rope_sim.adapters.ros.teleop_node import TeleopKeyboardNode
             from rope_sim.core.params import ParamError
 
@@ -95,7 +96,10 @@ def _run(ros, fd: int, wake_fd: int, hangup: _Hangup) -> int:
                     f"key_timeout {node.hold.timeout:g} s is below the usual auto-repeat delay "
                     f"(~{USUAL_REPEAT_DELAY_S:g} s): held keys will drop out between the first press "
                     "and the first repeat")
-            ros.start(node)
+            # The single-threaded executor rebuilds its wait set on every spin, so the timer
+            # period that `rate` changes and the resets refresh() makes from this thread take
+            # effect at once (as before the shared helper; not verified with EventsExecutor).
+            ros.start(node, executor=make_executor("single"))
             console.say(KEY_MAP_TEXT.format(timeout=node.hold.timeout))
             console.say(f"teleop_keyboard ready: /cmd_vel at {node.rate:g} Hz, "
                         f"key_timeout {node.hold.timeout:g} s")

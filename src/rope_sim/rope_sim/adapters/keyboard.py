@@ -317,21 +317,9 @@ def run_key_loop(fd: int, wake_fd: int, node, console: Console,
         if reason is not None:
             return reason
         now = time.monotonic()
-        keys: List[str] = []
-        if wake_fd in readable:
-            try:
-                os.read(wake_fd, 512)
-            except OSError:
-                pass
-        if fd in readable:
-            try:
-                data = os.read(fd, 1024)
-            except OSError:
-                data = b""
-            if not data:
-                return "terminal closed"
-            keys = decoder.feed(data, now)
-        keys += decoder.flush_stale(now)
+        keys = _read_keys(fd, wake_fd, readable, decoder, now)
+        if keys is None:
+            return "terminal closed"
         for key in keys:
             if key == QUIT:
                 node.refresh(now)
@@ -342,3 +330,22 @@ def run_key_loop(fd: int, wake_fd: int, node, console: Console,
             if edge and key in actions:
                 actions[key]()
         node.refresh(now)
+
+
+def _read_keys(fd: int, wake_fd: int, readable: list, decoder: KeyDecoder, now: float) -> Optional[List[str]]:
+    """The keys that arrived (none after a mere wakeup), or None once the terminal closed."""
+    if wake_fd in readable:
+        try:
+            os.read(wake_fd, 512)
+        except OSError:
+            pass
+    keys: List[str] = []
+    if fd in readable:
+        try:
+            data = os.read(fd, 1024)
+        except OSError:
+            data = b""
+        if not data:
+            return None
+        keys = decoder.feed(data, now)
+    return keys + decoder.flush_stale(now)
