@@ -193,3 +193,11 @@ def test_network_mode_is_the_opt_out_and_the_listing_sees_it(tmp_path, ros_domai
     print("sim sockets, ROPE_SIM_DDS=network:", found)
     assert "physics.rate" in answer["names"]
     assert {ip for _, ip, _ in found} - {LOOPBACK_IP}, found  # 0.0.0.0 and the host's addresses
+
+
+def test_sim_refuses_an_unknown_mode_before_starting_ros(tmp_path):
+    env = dict(ros_probe.sim_env(1), ROPE_SIM_DDS="lan")
+    res = subprocess.run([sys.executable, "-m", "rope_sim.sim"], env=env, capture_output=True, text=True,
+                         timeout=60, cwd=str(tmp_path))
+    assert res.returncode == 2, res.stderr
+    assert "[sim] error: ROPE_SIM_DDS='lan'" in res.stderr and "Traceback" not in res.stderr

@@ -90,11 +90,14 @@ def _loopback(env: MutableMapping[str, str]) -> list[str]:
     return notes
 
 
-def ensure_loopback_env(program: str = "rope_sim") -> DdsSetup:
+def ensure_loopback_env(program: Optional[str] = None) -> DdsSetup:
     """:func:`configure_dds` for an entry point's ``main()``: notes go to stderr, and an unknown
-    ``ROPE_SIM_DDS`` ends the program with status 2 (SystemExit) before anything started."""
+    ``ROPE_SIM_DDS`` ends the program with status 2 (SystemExit) before anything started.
+    ``program`` prefixes the messages (default: the running script's name, e.g. ``sim``)."""
     import sys
 
+    if program is None:
+        program = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "rope_sim"
     try:
         setup = configure_dds()
     except ValueError as exc:
