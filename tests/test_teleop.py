@@ -478,6 +478,11 @@ def test_parameters_have_ranges_and_apply_at_run_time(sim, teleop):
     res = call(client.set_parameters([Parameter("key_timeout", value=0.8)]))
     assert res.results[0].successful
     assert t.wait_output("key_timeout: 0.8 s", timeout=5.0), t.output
+    res = call(client.set_parameters([Parameter("rate", value=30.0)]))
+    assert res.results[0].successful
+    assert t.wait_output("rate: 30 Hz", timeout=5.0), t.output
+    got = call(client.get_parameters(["rate", "key_timeout"]))
+    assert [v.double_value for v in got.values] == [30.0, 0.8]
 
 
 @pytest.mark.ros
