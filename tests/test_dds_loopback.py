@@ -1,11 +1,16 @@
 """DDS stays on 127.0.0.1 (rope_sim.adapters.ros_env and the packaged Fast DDS profile).
 
 The end-to-end tests start the real ``sim`` process and list its sockets from the kernel's
-tables (psutil, the same data as ``ss -uanp``), after a plain rclpy client (no rope_sim
-settings: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` only, as a user's ``ros2 param`` shell has)
-reached the ``/world`` parameter services, so discovery and the data paths are all open by then.
-A control run with ``ROPE_SIM_DDS=network`` shows that the listing does see sockets beyond the
-loopback interface when they exist.
+tables (``/proc/<pid>/fd`` and ``/proc/<pid>/net/udp``, the same data as ``ss -uanp``), after a
+plain rclpy client (no rope_sim settings: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` or nothing,
+as a user's ``ros2 param`` shell has) reached the ``/world`` parameter services, so discovery and
+the data paths are all open by then. Every socket the sim reads is on 127.0.0.1. The two that are
+not (rmw_fastrtps' own UDPv4 transport under the LOCALHOST range: one on 0.0.0.0, one on the
+machine's external address) are shown to be send sockets nothing is taken from: no thread of
+the process waits on them (``/proc/<pid>/task/*/syscall``), and datagrams sent over loopback to
+the one on 0.0.0.0 stay in its kernel queue while those sent to a DDS receive socket are taken.
+A control run with ``ROPE_SIM_DDS=network`` shows that both checks see sockets beyond the
+loopback interface being read when they are.
 """
 from __future__ import annotations
 
@@ -13,12 +18,14 @@ import json
 import os
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import psutil
 import pytest
 
+import proc_sockets
 import ros_probe
 from rope_sim.adapters import ros_env
 from rope_sim.adapters.ros_env import PROFILE_PATH, configure_dds
@@ -66,10 +73,50 @@ def sockets(pid: int) -> list[tuple[str, str, int]]:
     return sorted(out)
 
 
+def _until(cond, timeout: float = ros_probe.WAIT) -> bool:
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+def check_nothing_foreign_is_read(pid: int) -> dict:
+    """Assert that process ``pid`` reads only sockets on 127.0.0.1, and that datagrams arriving at
+    any of its sockets on a wildcard address are never taken. Only loopback traffic is sent.
+    Returns what was found, for the test's output."""
+    socks = proc_sockets.udp_sockets(pid)
+    assert socks, f"process {pid} has no UDP sockets: the listing is broken"
+    assert not any(kind == "tcp" for kind, _, _ in sockets(pid)), sockets(pid)
+    foreign = [s for s in socks if not s.loopback]
+    read, threads = proc_sockets.read_fds(pid)
+    receivers = [s for s in socks if s.fd in read]
+    assert receivers, ("no thread waits on any socket: the thread listing is broken", socks, threads)
+    assert all(s.loopback for s in receivers), (receivers, threads)
+    wildcard = [s for s in foreign if s.ip in ("0.0.0.0", "::")]
+    if wildcard:
+        # The clock is a socket the process does read: once the datagrams sent to it at the same
+        # time are taken, the process had its chance to take the others too.
+        control = receivers[0]
+        for s in wildcard:
+            proc_sockets.send_to(s.port, 5)
+        proc_sockets.send_to(control.port, 5)
+        assert _until(lambda: proc_sockets.queued_bytes(pid, control.inode) == 0), \
+            ("the process never took datagrams from its DDS receive socket", control)
+        proc_sockets.send_to(control.port, 5)  # and once more, after the first batch was taken
+        assert _until(lambda: proc_sockets.queued_bytes(pid, control.inode) == 0)
+        for s in wildcard:
+            assert proc_sockets.queued_bytes(pid, s.inode) > 0, (s, "took what arrived")
+    read_again, threads = proc_sockets.read_fds(pid)
+    assert not {s.fd for s in foreign} & read_again, (foreign, threads)
+    return {"sockets": socks, "read": sorted(read | read_again), "foreign": foreign}
+
+
 def run_sim_and_list(tmp_path: Path, domain: int, mode: str, extra_env: dict | None = None,
-                     client_range: str | None = "LOCALHOST"):
+                     client_range: str | None = "LOCALHOST", check=None):
     """Start sim in ``mode``, reach it with the plain client; return its sockets, the client's
-    answer and the files the sim has mapped."""
+    answer, the files the sim has mapped and what ``check(pid)`` returned while it ran."""
     env = ros_probe.sim_env(domain)
     env["ROPE_SIM_DDS"] = mode
     env.update(extra_env or {})
@@ -88,20 +135,21 @@ def run_sim_and_list(tmp_path: Path, domain: int, mode: str, extra_env: dict | N
         answer = json.loads(client.stdout.strip().splitlines()[-1])
         assert proc.poll() is None, log.read_text()
         maps = [m.path for m in psutil.Process(proc.pid).memory_maps()]
-        return sockets(proc.pid), answer, maps
+        checked = check(proc.pid) if check else None
+        return sockets(proc.pid), answer, maps, checked
     finally:
         assert ros_probe.stop(proc) == 0, log.read_text()
 
 
 # --- the environment -----------------------------------------------------------------------
 
-def test_loopback_is_the_default_and_replaces_localhost_by_the_profile():
+def test_loopback_is_the_default_with_localhost_and_the_profile():
     for start in ({}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
                   {"ROS_AUTOMATIC_DISCOVERY_RANGE": ""}, {"ROPE_SIM_DDS": "loopback"}):
         env = dict(start)
         setup = configure_dds(env)
         assert setup.mode == "loopback" and setup.notes == []
-        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"  # the project's rule
         for var in ros_env.PROFILE_VARS:
             assert env[var] == str(PROFILE_PATH)
         again = dict(env)
@@ -113,7 +161,7 @@ def test_loopback_drops_settings_that_widen_dds_with_a_note_each():
            "ROS_STATIC_PEERS": "192.0.2.7", "ROS_LOCALHOST_ONLY": "1",
            "FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my_profile.xml"}
     notes = configure_dds(env).notes
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(PROFILE_PATH)
     for var in ("FASTDDS_BUILTIN_TRANSPORTS", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY"):
         assert var not in env
@@ -121,9 +169,12 @@ def test_loopback_drops_settings_that_widen_dds_with_a_note_each():
     for var in ("SUBNET", "FASTDDS_BUILTIN_TRANSPORTS", "ROS_STATIC_PEERS", "/etc/my_profile.xml"):
         assert var in text
     assert all("ROPE_SIM_DDS=network" in n for n in notes)
-    off = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}
-    configure_dds(off)
-    assert off["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "OFF"  # no discovery stays no discovery
+    # Every process that calls rclpy.init runs with LOCALHOST, whatever range the shell has.
+    for other in ("OFF", "SYSTEM_DEFAULT", "subnet"):
+        env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": other}
+        notes = configure_dds(env).notes
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+        assert len(notes) == 1 and other in notes[0] and "ROPE_SIM_DDS=network" in notes[0]
 
 
 def test_network_mode_leaves_the_ros_environment_alone():
@@ -171,28 +222,47 @@ def test_profile_whitelists_loopback_keeps_shared_memory_and_has_no_multicast():
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.parametrize("client_range", ["LOCALHOST", None], ids=["client_localhost", "client_default"])
-def test_sim_binds_only_loopback_and_a_plain_client_reaches_it(tmp_path, ros_domain_id, client_range):
+def test_sim_reads_only_loopback_and_a_plain_client_reaches_it(tmp_path, ros_domain_id, client_range):
     # The sim's shell says LOCALHOST, as the Makefile and the docs' commands do; the client's
     # shell has LOCALHOST or nothing at all (ROS's default range).
-    found, answer, maps = run_sim_and_list(tmp_path, ros_domain_id, "loopback",
-                                           {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}, client_range)
-    print("sim sockets, ROPE_SIM_DDS=loopback:", found)
+    found, answer, maps, checked = run_sim_and_list(
+        tmp_path, ros_domain_id, "loopback", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+        client_range, check=check_nothing_foreign_is_read)
+    print("sim sockets, ROPE_SIM_DDS=loopback:", checked)
     assert "physics.rate" in answer["names"] and answer["physics.rate"] > 0
-    assert found, "the sim has no sockets at all: the listing is broken"
-    assert {ip for _, ip, _ in found} == {LOOPBACK_IP}, found
     assert all(kind == "udp" for kind, _, _ in found), found
+    # What stays off 127.0.0.1 is rmw_fastrtps' LOCALHOST transport's send sockets: at most one on
+    # 0.0.0.0 and one per address of this machine, none of them read (checked above).
+    foreign = checked["foreign"]
+    assert sum(s.ip == "0.0.0.0" for s in foreign) <= 1, foreign
+    assert all(s.ip in _host_addresses() | {"0.0.0.0"} for s in foreign), foreign
     # Shared memory stays the transport between processes of this machine.
     assert any(m.startswith("/dev/shm/fastrtps_") for m in maps), maps
 
 
+def _host_addresses() -> set[str]:
+    return {a.address for addrs in psutil.net_if_addrs().values() for a in addrs
+            if a.family == 2}  # AF_INET
+
+
 @pytest.mark.ros
 @pytest.mark.slow
-def test_network_mode_is_the_opt_out_and_the_listing_sees_it(tmp_path, ros_domain_id):
-    found, answer, _ = run_sim_and_list(tmp_path, ros_domain_id, "network",
-                                     {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+def test_network_mode_is_the_opt_out_and_the_checks_see_it(tmp_path, ros_domain_id):
+    def wildcard_read(pid):
+        socks = proc_sockets.udp_sockets(pid)
+        read, threads = proc_sockets.read_fds(pid)
+        with pytest.raises(AssertionError):  # the loopback mode's check fails here, as it must
+            check_nothing_foreign_is_read(pid)
+        return [s for s in socks if s.fd in read and not s.loopback], threads
+
+    found, answer, _, (read_foreign, threads) = run_sim_and_list(
+        tmp_path, ros_domain_id, "network", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"},
+        check=wildcard_read)
     print("sim sockets, ROPE_SIM_DDS=network:", found)
     assert "physics.rate" in answer["names"]
     assert {ip for _, ip, _ in found} - {LOOPBACK_IP}, found  # 0.0.0.0 and the host's addresses
+    # The thread listing that finds nothing foreign read in loopback mode finds it here.
+    assert read_foreign, threads
 
 
 def test_sim_refuses_an_unknown_mode_before_starting_ros(tmp_path):

@@ -1,19 +1,21 @@
 """The DDS environment of every rope_sim process that calls ``rclpy.init`` (no rclpy in here).
 
-Call :func:`ensure_loopback_env` (entry points) or :func:`configure_dds` first thing in ``main()``, before ``rclpy.init``: the middleware reads
-these variables when the first context is created, and Fast DDS loads its profile file once per
-process.
+Call :func:`ensure_loopback_env` (entry points) or :func:`configure_dds` first thing in
+``main()``, before ``rclpy.init``: the middleware reads these variables when the first context
+is created, and Fast DDS loads its profile file once per process.
 
 Two modes, chosen by ``ROPE_SIM_DDS``:
 
-- ``loopback`` (the default): every socket of the process on 127.0.0.1, shared memory for data
-  between processes of this machine. The packaged Fast DDS profile (``adapters/ros/
-  fastdds_loopback.xml``) does what ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` means, so the
-  range is set to ``SYSTEM_DEFAULT`` to leave the profile in charge: under ``LOCALHOST``
-  rmw_fastrtps appends a UDPv4 transport of its own, without an interface whitelist, whose send
-  sockets bind on 0.0.0.0 and on the machine's external address whatever the profile says.
-  Settings that would widen DDS (another profile, built-in transports, static peers, a SUBNET
-  range) are dropped, each with a note for the caller to print.
+- ``loopback`` (the default): ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (a project rule for
+  every process that calls ``rclpy.init``) and the packaged Fast DDS profile (``adapters/ros/
+  fastdds_loopback.xml``): shared memory for data between processes of this machine, UDP
+  whitelisted to 127.0.0.1, discovery by unicast to 127.0.0.1. Every socket the process reads is
+  then on 127.0.0.1. Under ``LOCALHOST`` rmw_fastrtps appends a UDPv4 transport of its own
+  without an interface whitelist, which no profile reaches; it opens two send sockets (one on
+  0.0.0.0, one on the machine's external address) that no thread ever reads (see
+  docs/readme/ros.md and tests/test_dds_loopback.py). Settings that would widen DDS (another
+  profile, built-in transports, static peers, another range) are replaced, each with a note for
+  the caller to print.
 - ``network``: DDS as the ROS environment has it (``ROS_AUTOMATIC_DISCOVERY_RANGE``,
   ``ROS_STATIC_PEERS``, your own profile), e.g. for RViz on another machine.
 """
@@ -38,7 +40,7 @@ PROFILE_PATH = Path(__file__).resolve().parent / "ros" / "fastdds_loopback.xml"
 _WIDENING = {
     "FASTDDS_BUILTIN_TRANSPORTS": "replaces the profile's transports",
     "ROS_STATIC_PEERS": "adds peers on other machines",
-    "ROS_LOCALHOST_ONLY": "selects rmw_fastrtps' LOCALHOST transports (deprecated variable)",
+    "ROS_LOCALHOST_ONLY": "is deprecated: the LOCALHOST range set here does its job",
 }
 
 
@@ -81,12 +83,10 @@ def _loopback(env: MutableMapping[str, str]) -> list[str]:
         if env.pop(var, None):
             notes.append(f"{var} is not used: it {why} ({hint})")
     wanted = env.get(RANGE_VAR, "").strip().upper()
-    if wanted == "OFF":
-        return notes  # no discovery at all stays so
-    if wanted not in ("", "LOCALHOST", "SYSTEM_DEFAULT"):
-        notes.append(f"{RANGE_VAR}={env[RANGE_VAR]} is not used: rope_sim keeps DDS on 127.0.0.1 "
+    if wanted not in ("", "LOCALHOST"):
+        notes.append(f"{RANGE_VAR}={env[RANGE_VAR]} is not used: rope_sim runs DDS with LOCALHOST "
                      f"({hint})")
-    env[RANGE_VAR] = "SYSTEM_DEFAULT"
+    env[RANGE_VAR] = "LOCALHOST"
     return notes
 
 

@@ -1,12 +1,13 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
   rope_sim's Fast DDS profile for loopback-only DDS (the default; ROPE_SIM_DDS=network skips it).
-  rope_sim.adapters.ros_env points FASTRTPS_DEFAULT_PROFILES_FILE here before rclpy.init and sets
-  ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT, because rmw_fastrtps' LOCALHOST range appends
-  transports of its own (a UDPv4 transport without an interface whitelist) that bind on 0.0.0.0
-  and on every external address. This profile gives the same behaviour as LOCALHOST with every
-  socket on 127.0.0.1: shared memory for data between local processes, UDP only on the loopback
-  interface, no multicast, and discovery by unicast to 127.0.0.1. See docs/readme/ros.md.
+  rope_sim.adapters.ros_env points FASTRTPS_DEFAULT_PROFILES_FILE here before rclpy.init, with
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. Shared memory carries data between local processes;
+  UDP is whitelisted to 127.0.0.1, with no multicast and discovery by unicast to 127.0.0.1, so
+  every socket the process reads is on 127.0.0.1. The LOCALHOST range makes rmw_fastrtps append a
+  UDPv4 transport of its own (no whitelist, out of any profile's reach) after this profile's:
+  ours opens the receive sockets first, and rmw's adds only send sockets (one on 0.0.0.0, one per
+  external address) that no thread reads. See docs/readme/ros.md.
 -->
 <dds>
   <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
