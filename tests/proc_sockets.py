@@ -134,16 +134,13 @@ def blocked_reads(pid: int) -> tuple[set[int], list[str]]:
     return fds, lines
 
 
-def read_fds(pid: int, want: set[int] = frozenset(), samples: int = 50) -> tuple[set[int], list[str]]:
-    """Union over up to ``samples`` looks (20 ms apart, stopping once every fd in ``want`` has
-    been seen) of :func:`blocked_reads`: a thread busy between two reads at one look is blocked
-    at another."""
+def read_fds(pid: int, samples: int = 25) -> tuple[set[int], list[str]]:
+    """Union over ``samples`` looks, 20 ms apart, of :func:`blocked_reads`: a thread busy
+    between two reads at one look is blocked at another. Returns the last look's thread lines."""
     seen, lines = set(), []
     for _ in range(samples):
         fds, lines = blocked_reads(pid)
         seen |= fds
-        if want <= seen:
-            break
         time.sleep(0.02)
     return seen, lines
 

@@ -46,6 +46,10 @@ def call(srv, name, req):
         print(json.dumps({"error": f"{name} not available"})); sys.exit(1)
     fut = cli.call_async(req)
     rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+    if fut.result() is None:  # say what the client saw, to tell a lost answer from a crowded domain
+        print(json.dumps({"error": f"no answer from {name}", "nodes": node.get_node_names_and_namespaces(),
+                          "clock_publishers": node.count_publishers("/clock")}))
+        sys.exit(1)
     return fut.result()
 names = call(ListParameters, "/world/list_parameters", ListParameters.Request()).result.names
 got = call(GetParameters, "/world/get_parameters", GetParameters.Request(names=["physics.rate"]))
