@@ -1,4 +1,5 @@
-"""Tests of the keyboard teleop (rope_sim.teleop_keyboard) and rope_sim.adapters.ros_env.
+"""Tests of the keyboard teleop (rope_sim.teleop_keyboard, adapters/keyboard.py, adapters/ros/teleop_node.py)
+and rope_sim.adapters.ros_env.
 
 The end-to-end tests run the teleop in a pseudo-terminal, type keys into the
 pty master, and check what a fake sim (an rclpy node named ``rope`` in this
@@ -23,8 +24,8 @@ from pathlib import Path
 import pytest
 
 from rope_sim.adapters.ros_env import ensure_loopback_env
-from rope_sim.teleop_keyboard import (DOWN, FIRE, JUMP, LEFT, QUIT, RIGHT, TYPE_RIGID, UP, HoldState,
-                                      KeyDecoder)
+from rope_sim.adapters.keyboard import (DOWN, FIRE, JUMP, LEFT, QUIT, RIGHT, TYPE_RIGID, UP, HoldState,
+                                        KeyDecoder)
 
 PKG_DIR = Path(__file__).resolve().parents[1] / "src" / "rope_sim"
 
@@ -35,16 +36,20 @@ KEY_TIMEOUT = 0.6
 # Pure-Python pieces: no ROS, no terminal
 # ---------------------------------------------------------------------------
 
-def test_ensure_loopback_env_sets_only_when_unset():
-    env = {}
-    assert ensure_loopback_env(env) == "LOCALHOST"
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": ""}
-    ensure_loopback_env(env)
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
-    assert ensure_loopback_env(env) == "SUBNET"
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+def test_ensure_loopback_env_puts_dds_on_loopback_unless_network_is_chosen(monkeypatch):
+    # Changed on purpose by issue 15 item 6: a SUBNET range no longer opts out (ROPE_SIM_DDS=network
+    # does); loopback mode keeps LOCALHOST and adds the packaged Fast DDS profile. Full cases in
+    # tests/test_dds_loopback.py.
+    monkeypatch.setattr(os, "environ", dict(os.environ))  # this process's own stays as it is
+    monkeypatch.delenv("ROPE_SIM_DDS", raising=False)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    assert ensure_loopback_env().mode == "loopback"
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_loopback.xml")
+    monkeypatch.setenv("ROPE_SIM_DDS", "network")
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    assert ensure_loopback_env().mode == "network"
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
 
 
 def test_decoder_arrows_wasd_and_split_sequences():
@@ -415,17 +420,37 @@ def test_signals_exit_cleanly_and_restore_terminal(sim, teleop, sig):
 
 
 @pytest.mark.ros
-def test_exception_path_restores_terminal(ros_env):
-    # An out-of-range parameter makes the node constructor raise after raw mode was entered.
+def test_invalid_parameter_exits_2_with_its_name_and_restores_terminal(ros_env):
+    # Changed on purpose (issue 15, parameters from the table): an out-of-range override used to end
+    # in a traceback from the node constructor; now it is a one-line error naming the parameter.
     t = PtyTeleop(ros_env, ("-p", "rate:=1000.0"))
+    try:
+        assert t.wait_exit() == 2, t.output
+        assert t.wait_output("parameter 'rate'", timeout=5.0) and "maximum 100" in t.output, t.output
+        assert "Traceback" not in t.output, t.output
+        assert t.attrs_now() == t.attrs_before
+    finally:
+        t.close()
+
+
+@pytest.mark.ros
+def test_exception_path_restores_terminal(ros_env):
+    # An unexpected failure after raw mode was entered (rclpy.init refuses the domain id).
+    t = PtyTeleop(dict(ros_env, ROS_DOMAIN_ID="not-a-number"), ())
     try:
         rc = t.wait_exit()
         assert rc not in (0, 2), t.output
-        assert t.wait_output("rate", timeout=5.0)
+        assert t.wait_output("ROS_DOMAIN_ID", timeout=5.0), t.output
         assert "Traceback" in t.output, t.output
         assert t.attrs_now() == t.attrs_before
     finally:
         t.close()
+
+
+@pytest.mark.ros
+def test_an_integer_rate_is_taken_as_a_float(sim, teleop):
+    t = teleop("-p", "rate:=30")
+    assert "/cmd_vel at 30 Hz" in t.output, t.output
 
 
 @pytest.mark.ros
@@ -453,3 +478,20 @@ def test_parameters_have_ranges_and_apply_at_run_time(sim, teleop):
     res = call(client.set_parameters([Parameter("key_timeout", value=0.8)]))
     assert res.results[0].successful
     assert t.wait_output("key_timeout: 0.8 s", timeout=5.0), t.output
+    res = call(client.set_parameters([Parameter("rate", value=30.0)]))
+    assert res.results[0].successful
+    assert t.wait_output("rate: 30 Hz", timeout=5.0), t.output
+    got = call(client.get_parameters(["rate", "key_timeout"]))
+    assert [v.double_value for v in got.values] == [30.0, 0.8]
+
+
+@pytest.mark.ros
+def test_teleop_and_this_test_process_read_only_loopback(sim, teleop):
+    # As the sim (tests/test_dds_loopback.py): every socket read is on 127.0.0.1, and the LOCALHOST
+    # transport's send sockets off it never hand anything to the process.
+    from test_dds_loopback import check_nothing_foreign_is_read
+
+    t = teleop()
+    assert press_until(t, b"x", lambda: sim.fire_calls > 0), t.output  # discovery and data both ran
+    for who, pid in (("teleop_keyboard", t.proc.pid), ("the test process", os.getpid())):
+        print(who, check_nothing_foreign_is_read(pid))

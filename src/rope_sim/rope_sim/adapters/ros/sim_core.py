@@ -5,8 +5,6 @@ load). The running simulation itself is :class:`.session.SimSession`.
 from __future__ import annotations
 
 import os
-import re
-from urllib.parse import urlparse
 
 from rope_sim.core.level import Level, LevelError, load_level
 
@@ -14,9 +12,6 @@ __all__ = ["check_record_path", "check_live_spec", "resolve_level"]
 
 
 # --- recording settings --------------------------------------------------------------------------
-
-_LOOPBACK_HOSTS = {"127.0.0.1", "localhost", "::1"}
-
 
 def check_record_path(path: str) -> str | None:
     """Why ``record.path`` cannot be written, or None (nothing is created here)."""
@@ -34,15 +29,10 @@ def check_record_path(path: str) -> str | None:
 
 
 def check_live_spec(spec: str) -> str | None:
-    """Why ``record.live`` is unusable, or None: 'serve' or a rerun+http URL on the loopback."""
-    if spec == "serve" or re.fullmatch(r"serve:\d{1,5}", spec):
-        return None
-    url = urlparse(spec)
-    if url.scheme not in ("rerun+http", "rerun+https", "rerun"):
-        return f"record.live {spec!r}: expected 'serve', 'serve:PORT' or rerun+http://127.0.0.1:PORT/proxy"
-    if (url.hostname or "") not in _LOOPBACK_HOSTS:
-        return f"record.live {spec!r}: only viewers on this machine (127.0.0.1) are allowed"
-    return None
+    """Why ``record.live`` is unusable, or None (the one check: adapters/live_target.py)."""
+    from rope_sim.adapters.live_target import live_problem
+
+    return live_problem(spec)
 
 
 def resolve_level(name: str) -> Level:
