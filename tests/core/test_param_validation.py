@@ -1,7 +1,7 @@
 """Parameter validation, in one place: the table's rules (type, range, choices, the min/max cross
 rule), all or nothing through ``World.set_params``, and a scenario's ``params`` and ``set`` naming
 the field. The same rules through the ROS parameter services are tested with the running sim
-(tests/test_ros_sim.py, fuzz/test_fuzz.py); the table itself in test_params.py."""
+(tests/ros/test_ros_sim.py, fuzz/test_fuzz.py); the table itself in test_params.py."""
 from __future__ import annotations
 
 import subprocess

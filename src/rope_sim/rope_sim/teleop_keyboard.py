@@ -11,7 +11,7 @@ and start-up and shutdown are :class:`rope_sim.adapters.ros.spin.RosProcess`, as
 node spins in a background thread while this one reads the terminal. Q, Ctrl-C, SIGINT, SIGTERM,
 SIGHUP or a closed terminal end it with the terminal restored, one zero /cmd_vel sent and exit
 status 0; stdin that is not a terminal or an invalid parameter exits with status 2. See
-docs/readme/teleop.md.
+docs/playing.md.
 """
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ held while its presses keep arriving and is released when none arrived for ``key
 seconds (:class:`HoldState`). :class:`KeyDecoder` turns raw bytes (arrows in both cursor modes,
 WASD, action keys) into key names; :class:`RawTerminal` puts the tty in raw mode and back;
 :func:`run_key_loop` reads the terminal and drives a target (the ROS node) through its
-``press``/``refresh``/``fire``/``release``/``set_rope_type`` methods. See docs/readme/teleop.md.
+``press``/``refresh``/``fire``/``release``/``set_rope_type`` methods. See docs/playing.md.
 """
 from __future__ import annotations
 

@@ -9,7 +9,7 @@
   ``'rerun+http://127.0.0.1:PORT/proxy'`` streams to a viewer already listening on loopback;
 - ``RerunObserver.both(path, spec)``: file and live at once.
 
-Entity paths (documented in docs/readme/rerun.md):
+Entity paths (documented in docs/rerun.md):
 
 - ``/meta`` (static JSON): everything the replay tool needs to rebuild the World;
   ``/meta/description`` (static Markdown), ``/meta/summary`` (static JSON, written at the end);

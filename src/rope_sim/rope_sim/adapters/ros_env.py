@@ -13,7 +13,7 @@ Two modes, chosen by ``ROPE_SIM_DDS``:
   then on 127.0.0.1. Under ``LOCALHOST`` rmw_fastrtps appends a UDPv4 transport of its own
   without an interface whitelist, which no profile reaches; it opens two send sockets (one on
   0.0.0.0, one on the machine's external address) that no thread ever reads (see
-  docs/readme/ros.md and tests/test_dds_loopback.py). Settings that would widen DDS (another
+  docs/ros.md and tests/ros/test_dds_loopback.py). Settings that would widen DDS (another
   profile, built-in transports, static peers, another range) are replaced, each with a note for
   the caller to print.
 - ``network``: DDS as the ROS environment has it (``ROS_AUTOMATIC_DISCOVERY_RANGE``,

@@ -7,7 +7,7 @@
   every socket the process reads is on 127.0.0.1. The LOCALHOST range makes rmw_fastrtps append a
   UDPv4 transport of its own (no whitelist, out of any profile's reach) after this profile's:
   ours opens the receive sockets first, and rmw's adds only send sockets (one on 0.0.0.0, one per
-  external address) that no thread reads. See docs/readme/ros.md.
+  external address) that no thread reads. See docs/ros.md.
 -->
 <dds>
   <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

@@ -21,7 +21,7 @@ teardown; the spin loop sees the flag within :data:`SPIN_STEP_S`.
 
 Executors: :data:`DEFAULT_EXECUTOR` ("events", rclpy's ``EventsExecutor``) or "single"
 (``SingleThreadedExecutor``); either runs every callback of the process on one thread, so timers,
-subscriptions, services and parameter changes never run concurrently. See docs/readme/ros.md for
+subscriptions, services and parameter changes never run concurrently. See docs/ros.md for
 the measurement behind the default.
 """
 from __future__ import annotations

@@ -24,7 +24,7 @@ Swing energy: the closest-point projection loses a little of the swing every sub
 straight rope's segment is projected along its start direction instead (SHAKE, ``project`` with
 ``z_start``) and a chain is turned about its anchor afterwards to keep its angular momentum
 (``restore_swing``). A near-static Gauss-Newton result is re-aimed once onto the true closest
-point (``_gauss_newton``). The README's rope section has the reasons and the measurements.
+point (``_gauss_newton``). docs/design/ropes.md has the reasons and the measurements.
 
 Chains use two-sided segments: a segment keeps its length both ways, but the
 joints are free hinges, so the chain as a whole folds instead of pushing (as a

@@ -19,7 +19,7 @@ import pytest
 
 from rope_sim import paths
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PKG = REPO / "src" / "rope_sim"
 PY_VER = f"python{sys.version_info.major}.{sys.version_info.minor}"
 

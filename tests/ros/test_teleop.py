@@ -27,7 +27,7 @@ from rope_sim.adapters.ros_env import ensure_loopback_env
 from rope_sim.adapters.keyboard import (DOWN, FIRE, JUMP, LEFT, QUIT, RIGHT, TYPE_RIGID, UP, HoldState,
                                         KeyDecoder)
 
-PKG_DIR = Path(__file__).resolve().parents[1] / "src" / "rope_sim"
+PKG_DIR = Path(__file__).resolve().parents[2] / "src" / "rope_sim"
 
 ARROW_UP, ARROW_DOWN, ARROW_RIGHT, ARROW_LEFT = b"\x1b[A", b"\x1b[B", b"\x1b[C", b"\x1b[D"
 KEY_TIMEOUT = 0.6
@@ -39,7 +39,7 @@ KEY_TIMEOUT = 0.6
 def test_ensure_loopback_env_puts_dds_on_loopback_unless_network_is_chosen(monkeypatch):
     # Changed on purpose by issue 15 item 6: a SUBNET range no longer opts out (ROPE_SIM_DDS=network
     # does); loopback mode keeps LOCALHOST and adds the packaged Fast DDS profile. Full cases in
-    # tests/test_dds_loopback.py.
+    # tests/ros/test_dds_loopback.py.
     monkeypatch.setattr(os, "environ", dict(os.environ))  # this process's own stays as it is
     monkeypatch.delenv("ROPE_SIM_DDS", raising=False)
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -487,7 +487,7 @@ def test_parameters_have_ranges_and_apply_at_run_time(sim, teleop):
 
 @pytest.mark.ros
 def test_teleop_and_this_test_process_read_only_loopback(sim, teleop):
-    # As the sim (tests/test_dds_loopback.py): every socket read is on 127.0.0.1, and the LOCALHOST
+    # As the sim (tests/ros/test_dds_loopback.py): every socket read is on 127.0.0.1, and the LOCALHOST
     # transport's send sockets off it never hand anything to the process.
     from test_dds_loopback import check_nothing_foreign_is_read
 
