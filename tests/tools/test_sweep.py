@@ -188,7 +188,8 @@ def test_run_failures_are_rows_and_the_sweep_goes_on(tmp_path):
     assert rep.failed == 2 and [r["status"] for r in rows] == ["exception", "exception"]
     assert "not on a block's surface" in rows[0]["error"]
     # the time limit: a long run stopped, a short one finished, in one sweep
-    p = write_spec(tmp_path, "scenario: hang_still\ngrid:\n  avatar.mass: [2.0]\n", "limit.yaml")
+    # (a swinging rope for ten minutes: a resting one skips its frames and could finish in time)
+    p = write_spec(tmp_path, "scenario: demo_spring\nduration: 600\ngrid:\n  avatar.mass: [2.0]\n", "limit.yaml")
     sw = load_spec(str(p))
     out2 = tmp_path / "out2"
     execute(sw, str(out2), workers=2, progress=False, time_limit=0.05)
@@ -353,7 +354,8 @@ def test_dask_on_loopback_same_table_and_a_killed_worker_is_retried(tmp_path):
         assert rep.ran == len(sw.runs) and rep.workers == 2
         assert physics(out, sw.axes) == physics(ref, sw.axes)
         # the time limit holds in Dask's worker threads too (checked at every step)
-        lim = load_spec(str(write_spec(tmp_path, "scenario: hang_still\ngrid:\n  avatar.mass: [2.0]\n", "l.yaml")))
+        lim = load_spec(str(write_spec(tmp_path, "scenario: demo_spring\nduration: 600\ngrid:\n  avatar.mass: [2.0]\n",
+                                       "l.yaml")))
         execute(lim, str(tmp_path / "lim"), scheduler=cluster.address, progress=False, time_limit=0.05)
         assert table(tmp_path / "lim")[0]["status"] == "time limit"
         # kill a worker process (its nanny starts another) in the middle of a second sweep
@@ -392,7 +394,9 @@ def test_accuracy_errors_in_parallel_equal_the_serial_errors():
     pooled = A.error_rows(jobs, True, quiet=True, workers=2)
     keys = ("case", "model", "engine", "rate", "substeps", "iterations", "error", "value", "reference", "failed")
     assert [[r.get(k) for k in keys] for r in serial] == [[r.get(k) for k in keys] for r in pooled]
-    assert len({r["error"] for r in serial}) == len(serial)  # distinct errors: rows not mixed up
+    # distinct jobs, so equal lists mean no rows were mixed up (two settings of ours now both reach
+    # the same rounding-level Hooke error, so the errors alone need not differ)
+    assert len({(r["engine"], r["rate"], r["substeps"], r["iterations"]) for r in serial}) == len(serial)
     # the full rows: errors from the pool, each cost timed serially afterwards
     rows = A.measure(jobs[:2], True, quiet=True, workers=2)
     assert [r["error"] for r in rows] == [r["error"] for r in serial[:2]]

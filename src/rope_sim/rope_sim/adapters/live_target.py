@@ -45,7 +45,7 @@ def parse_live_target(spec: str) -> LiveTarget:
     if (url.hostname or "") not in LOOPBACK_HOSTS:
         raise ValueError(f"record.live {spec!r}: only a viewer on this machine (127.0.0.1) is allowed")
     try:
-        url.port  # noqa: B018 - urlparse checks the port's range only when it is read
+        url.port  # (urlparse checks the port's range only when it is read)
     except ValueError:
         raise ValueError(f"record.live {spec!r}: the port must be from 1 to 65535") from None
     if url.path != "/proxy":
