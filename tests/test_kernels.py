@@ -20,7 +20,9 @@ import pytest
 from rope_sim import scenes
 from rope_sim.core import jit
 from rope_sim.core.ropes import chain_kernels as ck
-from rope_sim.core.ropes import chain_solver, contact, straight
+from rope_sim.core.ropes import chain_solver, contact
+from rope_sim.core.ropes import warm_up
+from rope_sim.core.ropes.base import RopeOptions
 from rope_sim.core.ropes import linalg_kernels as lk
 from rope_sim.core.ropes import motion_kernels as mk
 from rope_sim.core.ropes import shake_kernels as sk
@@ -49,16 +51,20 @@ def _record(monkeypatch, module, name, calls, every=11, limit=40):
 @pytest.fixture(scope="module")
 def recorded():
     """Kernel inputs from a few seconds of real scenes: {kernel name: [args, ...]}."""
+    # (compiled before the recorders replace the module globals a kernel calls: numba binds them then)
+    for kind in ("spring", "straight"):
+        warm_up(kind)
     mp = pytest.MonkeyPatch()
     calls = {name: [] for name in ("gauss_newton", "closest", "project", "damp", "restore_swing", "push_out")}
     for module, name in ((ck, "gauss_newton"), (sk, "project"), (mk, "damp"), (mk, "restore_swing")):
         _record(mp, module, name, calls[name])
     _record(mp, sk, "closest", calls["closest"], every=1)  # (after a wrap: rare)
     _record(mp, contact, "push_out_kernel", calls["push_out"])
-    mp.setattr(straight, "PINNED_FAST_PATH", False)  # the straight rope through the kernels too
     try:
         for world in (scenes.pendulum("spring"), scenes.hanging("rigid"), scenes.peg_pendulum("straight"),
                       scenes.peg_pendulum("spring"), scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})):
+            if world.rope.kind == "straight":  # the straight rope through the kernels too
+                world.rope.ctx.options = RopeOptions(pinned_fast_path=False)
             world.step(240 if world.rope.kind == "straight" else 90)
     finally:
         mp.undo()

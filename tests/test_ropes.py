@@ -362,15 +362,15 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
 
     def run(adaptive):
         calls = {"gn": 0, "passes": 0}
-        orig = chain_solver._gauss_newton
+        orig = chain_solver.project_chain  # (the chain rope's projection: Gauss-Newton, then full Newton)
 
         def counted(*a, **k):
             out = orig(*a, **k)
             calls["gn"] += 1
-            calls["passes"] += out[2]
+            calls["passes"] += out[1]
             return out
 
-        monkeypatch.setattr(chain_solver, "_gauss_newton", counted)
+        monkeypatch.setattr(chain_solver, "project_chain", counted)
         world = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
         world.rope.ctx.options = RopeOptions(adaptive_share=adaptive)
         stretch = 0.0
@@ -378,7 +378,7 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
             world.step()
             stretch = max(stretch, world.rope.length / world.rope.rest_length - 1.0)
         p = world.rope.points()
-        monkeypatch.setattr(chain_solver, "_gauss_newton", orig)
+        monkeypatch.setattr(chain_solver, "project_chain", orig)
         return calls, p, stretch, world.rope._gn_passes
 
     fixed, p0, s0, share0 = run(False)

@@ -10,6 +10,18 @@ import pymunk
 import pymunk.batch as pb
 
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
+# pymunk.batch's get/set_space_bodies make a request struct and look the iterator up on every call;
+# the mirror makes its requests once and runs the same native iteration (pymunk.batch's own calls)
+_GET = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
+_SET = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
+
+
+def _request(buf: pb.Buffer):
+    data = pb.ffi.new("pmBatchedData *")
+    data.fields = _FIELDS.value
+    data.floatArray = buf._float_arr
+    data.intArray = buf._int_arr
+    return data
 
 
 class BatchBuffers:
@@ -59,6 +71,10 @@ class BodyMirror:
         self.data = np.zeros((1, 4))  # all bodies + the anchor row: px, py, vx, vy
         self._cplx = self.data.view(complex)  # the same memory as (position, velocity) pairs
         self._out: pb.Buffer | None = None
+        self._get = _request(self._read)
+        self._set = None
+        self._bodies = np.zeros(0, dtype=np.intp)
+        self._span: slice | None = None  # the chosen bodies' rows when they are consecutive in order
 
     def choose(self, bodies: list[pymunk.Body]) -> None:
         self._want = np.array([b.id for b in bodies], dtype=np.int64)
@@ -66,29 +82,39 @@ class BodyMirror:
 
     def read(self, anchor_z: complex, anchor_v: complex) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities, as complex arrays x + iy: the anchor, then the chosen bodies."""
-        buf = self._read
-        buf.clear()
         if self._ids_all is None:
             self._reindex()
-        pb.get_space_bodies(self.space, _FIELDS, buf)
-        fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+        fresh = self._fetch()
         if fresh.shape[0] != self._ids_all.shape[0]:
             # a body was added or woke up elsewhere in the space: the native order changed
             self._reindex()
-            buf.clear()
-            pb.get_space_bodies(self.space, _FIELDS, buf)
-            fresh = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+            fresh = self._fetch()
         count = fresh.shape[0]
         if count + 1 != self.data.shape[0]:
             self.data, self._out = self._buffers.write(count)
             self._cplx = self.data.view(complex)
             self._index[0] = count
+            self._set = _request(self._out)
         self.data[:count] = fresh
         cp = self._cplx
+        span = self._span
+        if span is not None:  # (one slice copy instead of a gather: the rope's bodies are in a run)
+            x, v = np.empty(len(self._index), dtype=complex), np.empty(len(self._index), dtype=complex)
+            x[0], v[0] = anchor_z, anchor_v
+            x[1:], v[1:] = cp[span, 0], cp[span, 1]
+            return x, v
         cp[count, 0] = anchor_z
         cp[count, 1] = anchor_v
         idx = self._index
         return cp[idx, 0], cp[idx, 1]
+
+    def _fetch(self) -> np.ndarray:
+        """Every body's (px, py, vx, vy) rows, in pymunk's native order (a view of the read buffer)."""
+        buf = self._read
+        buf._float_arr.num = 0
+        buf._int_arr.num = 0
+        pb.lib.cpSpaceEachBody(self.space._space, _GET, self._get)
+        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
 
     def _reindex(self) -> None:
         """Find the chosen bodies in pymunk's native order (only after the order changed)."""
@@ -102,10 +128,18 @@ class BodyMirror:
         # A chosen body missing here would be asleep: nothing sleeps while a rope exists.
         self._index = np.array([len(ids)] + [where[int(i)] for i in self._want], dtype=np.intp)
         self._bodies = self._index[1:]
+        b = self._bodies
+        run = b.size > 0 and bool(np.all(np.diff(b) == 1))
+        self._span = slice(int(b[0]), int(b[-1]) + 1) if run else None
 
     def write(self, z: np.ndarray, v: np.ndarray) -> None:
         """Write back the bodies' rows of ``z``, ``v`` (as read: the anchor first, not written)."""
-        cp, idx = self._cplx, self._bodies
+        cp = self._cplx
+        idx = self._span if self._span is not None else self._bodies
         cp[idx, 0] = z[1:]
         cp[idx, 1] = v[1:]
-        pb.set_space_bodies(self.space, _FIELDS, self._out)
+        arr = self._out._float_arr  # (as pymunk.batch.set_space_bodies: iterate from the first row)
+        num = arr.num
+        arr.num = 0
+        pb.lib.cpSpaceEachBody(self.space._space, _SET, self._set)
+        arr.num = num

@@ -191,7 +191,8 @@ class ChainRope(Rope):
             return
         x, v = self._gather()
         grip = self.ctx.grip()  # N the avatar's feet hold now (0: not standing still on the ground)
-        key = self._rest_key(h, grip)
+        gravity = self.ctx.space.gravity  # (read once a substep: pymunk builds a Vec2d each time)
+        key = self._rest_key(h, grip, gravity)
         if key is None:
             self.rest_memo.clear()
         again = self.rest_memo.recall(key, x, v) if key is not None else None
@@ -204,7 +205,7 @@ class ChainRope(Rope):
         # pymunk moved the positions with the velocities from before this substep's gravity:
         # predict with the new velocities (symplectic Euler), so gravity enters the projection
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
-        xp = x + self._pending_gravity(h) * h
+        xp = x + self._pending_gravity(h, gravity) * h
         # (not for an avatar standing on the ground: its feet, not the rope, set where it rests)
         settling = abs(v[-1]) < SETTLE_SPEED and grip == 0.0
         exact = SETTLE_ACCEL * h * h if settling else 0.0  # off the closest point by at most this (m)
@@ -247,14 +248,14 @@ class ChainRope(Rope):
             self._alpha_t = self.rest / self._stiffness / (h * h) if self.compliant else np.zeros_like(self.rest)
         return self._alpha_t
 
-    def _rest_key(self, h: float, grip: float) -> tuple | None:
+    def _rest_key(self, h: float, grip: float, gravity) -> tuple | None:
         """What a resting substep's result depends on besides its input state (rest.py); None when
         it cannot rest: a moving anchor, reeling, or feet on the ground holding the rope."""
         if self._static_anchor is None or self._reel_steps or grip != 0.0:
             return None
         p = self.ctx.params()
         return (h, self._stiffness, self._damping, self.ctx.avatar.mass, id(self.rest), p["physics.iterations"],
-                tuple(self.ctx.space.gravity))
+                (gravity[0], gravity[1]))
 
     def at_rest(self, substeps: int) -> bool:
         """Whether the last ``substeps`` substeps all reused the resting result and nobody moved a
@@ -268,7 +269,7 @@ class ChainRope(Rope):
                  exact: float) -> tuple[np.ndarray, np.ndarray]:
         """The length projection alternated with the block push-out (push-out last), and the
         swing restoration after the first round. Returns the positions and the multipliers."""
-        lam = np.zeros_like(self.rest)
+        lam = np.zeros(len(self.rest))
         iterations = int(self.ctx.params()["physics.iterations"])
         tol = TOLERANCE * self.spacing
         blocks = self.ctx.blocks
@@ -278,8 +279,7 @@ class ChainRope(Rope):
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
             share = self._gn_passes if first else chain_solver.GAUSS_NEWTON_PASSES
             x_in, lam_in = xn, lam.copy()
-            xn, _, self.passes = chain_solver.project_closest(xn, w, self.rest, alpha_t, lam, iterations, tol,
-                                                              exact=exact, gn_passes=share)
+            xn, self.passes = chain_solver.project_chain(xn, w, self.rest, alpha_t, lam, iterations, tol, exact, share)
             # (a projection that converged on its last pass used the whole budget too: it counts
             # as converged, or it would pause restore_swing)
             self._converged = self.passes < iterations or chain_solver.lengths_converged(
@@ -291,8 +291,7 @@ class ChainRope(Rope):
                 # rounding, so solve that substep once more from the other share.
                 other = HARD_GN_PASSES if share != HARD_GN_PASSES else chain_solver.GAUSS_NEWTON_PASSES
                 lam2 = lam_in.copy()
-                x2, _, p2 = chain_solver.project_closest(x_in, w, self.rest, alpha_t, lam2, iterations, tol,
-                                                         gn_passes=other)
+                x2, p2 = chain_solver.project_chain(x_in, w, self.rest, alpha_t, lam2, iterations, tol, 0.0, other)
                 if p2 < iterations or chain_solver.lengths_converged(x2, self.rest, alpha_t, lam2, tol):
                     xn, lam[:], self.passes, share, self._converged = x2, lam2, p2, other, True
             if self.ctx.options.adaptive_share and first:  # (HARD_RUN)
@@ -354,8 +353,8 @@ class ChainRope(Rope):
         need = speed * dt / (MAX_SPACINGS_PER_SUBSTEP * self.spacing)
         return int(min(math.ceil(need), MAX_SUBSTEPS)) if need > 1.0 else 1
 
-    def _pending_gravity(self, h: float) -> np.ndarray:
-        gx, gy = self.ctx.space.gravity
+    def _pending_gravity(self, h: float, gravity) -> np.ndarray:
+        gx, gy = gravity
         key = (len(self._w), gx, gy, h, self._dynamic_anchor)
         if key == self._gravity_key and not self._dynamic_anchor:
             return self._gravity

@@ -162,6 +162,18 @@ def _gauss_newton(z, w, rest, alpha_t, lam, iterations, tol, exact=0.0, gn_passe
     return out.view(np.complex128), np.ones(rest.shape, dtype=bool), passes
 
 
+def project_chain(z: np.ndarray, w: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray, lam: np.ndarray,
+                  iterations: int, tol: float, exact: float, gn_passes: int) -> tuple[np.ndarray, int]:
+    """``project_closest`` for a two-sided chain of at least two segments, for the chain rope's
+    substep: float64 ``w``, ``rest``, ``alpha_t`` and contiguous complex ``z`` as the rope keeps
+    them (no conversions, no active mask). Returns (z, passes)."""
+    if len(rest) < 2:
+        z, _, passes = project_closest(z, w, rest, alpha_t, lam, iterations, tol, exact=exact, gn_passes=gn_passes)
+        return z, passes
+    out, passes = ck.gauss_newton(_xy(z), w, rest, alpha_t, lam, iterations, tol, exact, gn_passes, REAIM_MAX_PASSES)
+    return out.view(np.complex128), passes
+
+
 def lengths_converged(z: np.ndarray, rest: np.ndarray, alpha_t: np.ndarray, lam: np.ndarray, tol: float) -> bool:
     """Whether every segment of ``z`` is within ``tol`` of its length (rest + compliance · force)."""
     return bool(np.abs(np.abs(z[1:] - z[:-1]) - rest - alpha_t * lam).max() < tol)

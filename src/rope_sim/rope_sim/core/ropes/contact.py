@@ -49,8 +49,12 @@ class BlockSet:
         """
         # bounds of the movable points only: the anchor sits on a block's surface, and counting it
         # would make that block a candidate in every substep
-        zf = np.ascontiguousarray(z, dtype=np.complex128).view(np.float64)
-        count, lo_x, hi_x, lo_y, hi_y = movable_bounds(zf, np.ascontiguousarray(movable, dtype=bool))
+        good = isinstance(z, np.ndarray) and z.dtype == np.complex128 and z.flags.c_contiguous
+        zf = (z if good else np.ascontiguousarray(z, dtype=np.complex128)).view(np.float64)
+        mov = movable
+        if not (isinstance(mov, np.ndarray) and mov.dtype == np.bool_ and mov.flags.c_contiguous):
+            mov = np.ascontiguousarray(movable, dtype=bool)
+        count, lo_x, hi_x, lo_y, hi_y = movable_bounds(zf, mov)
         if count == 0:
             return z, False
         c = self._cand
