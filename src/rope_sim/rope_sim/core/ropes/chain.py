@@ -98,6 +98,9 @@ class ChainRope(Rope):
         self._alpha_key: tuple | None = None
         self._alpha_rest: np.ndarray | None = None
         self._alpha_t = np.zeros(0)
+        self._damp_key: tuple | None = None
+        self._damp_rest: np.ndarray | None = None
+        self._damp_h = np.zeros(0)
         self._masses: tuple = (None, np.zeros(0))  # (inverse masses they were made from, masses)
 
     # --- bodies -------------------------------------------------------------------
@@ -224,7 +227,7 @@ class ChainRope(Rope):
                 xn, lam, w = xh, lh, held
         v_in, v_in0 = v, v[0]
         damped = self.compliant and self._damping > 0.0
-        v = chain_solver.projected_velocities(v, xn, xp, w, h, h * self._damping / self.rest if damped else None)
+        v = chain_solver.projected_velocities(v, xn, xp, w, h, self._damping_h(h) if damped else None)
         self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
         self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
         if self.compliant:
@@ -247,6 +250,14 @@ class ChainRope(Rope):
             self._alpha_key, self._alpha_rest = key, self.rest
             self._alpha_t = self.rest / self._stiffness / (h * h) if self.compliant else np.zeros_like(self.rest)
         return self._alpha_t
+
+    def _damping_h(self, h: float) -> np.ndarray:
+        """h·b per segment (b = damping / rest length), kept while h, the damping and the rest lengths are."""
+        key = (h, self._damping)
+        if key != self._damp_key or self._damp_rest is not self.rest:
+            self._damp_key, self._damp_rest = key, self.rest
+            self._damp_h = h * self._damping / self.rest
+        return self._damp_h
 
     def _rest_key(self, h: float, grip: float, gravity) -> tuple | None:
         """What a resting substep's result depends on besides its input state (rest.py); None when
@@ -278,7 +289,7 @@ class ChainRope(Rope):
         first = True
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
             share = self._gn_passes if first else chain_solver.GAUSS_NEWTON_PASSES
-            x_in, lam_in = xn, lam.copy()
+            x_in, lam_in = xn, (lam.copy() if not first else None)  # (None: the first round starts from 0)
             xn, self.passes = chain_solver.project_chain(xn, w, self.rest, alpha_t, lam, iterations, tol, exact, share)
             # (a projection that converged on its last pass used the whole budget too: it counts
             # as converged, or it would pause restore_swing)
@@ -290,7 +301,7 @@ class ChainRope(Rope):
                 # stretched by millimetres, which is energy. Which substep stalls is down to
                 # rounding, so solve that substep once more from the other share.
                 other = HARD_GN_PASSES if share != HARD_GN_PASSES else chain_solver.GAUSS_NEWTON_PASSES
-                lam2 = lam_in.copy()
+                lam2 = lam_in.copy() if lam_in is not None else np.zeros(len(lam))
                 x2, p2 = chain_solver.project_chain(x_in, w, self.rest, alpha_t, lam2, iterations, tol, 0.0, other)
                 if p2 < iterations or chain_solver.lengths_converged(x2, self.rest, alpha_t, lam2, tol):
                     xn, lam[:], self.passes, share, self._converged = x2, lam2, p2, other, True
