@@ -1,7 +1,9 @@
 """The chain's state exchange with pymunk: chosen bodies' positions and velocities in one batch call.
 
 The state crosses between pymunk and numpy through pymunk's batch API, one call each way per
-substep, so no Python loop runs over the points in the step.
+substep, so no Python loop runs over the points in the step. A rope's points are added to the
+space one after another, so they usually sit in a run of pymunk's body order: the mirror then
+copies them with slices, not a gather.
 """
 from __future__ import annotations
 
@@ -74,7 +76,10 @@ class BodyMirror:
         self._get = _request(self._read)
         self._set = None
         self._bodies = np.zeros(0, dtype=np.intp)
-        self._span: slice | None = None  # the chosen bodies' rows when they are consecutive in order
+        # the rows of the chosen bodies but the last when they are consecutive in pymunk's order, and
+        # the last's row (a rope's points are added in a run; the avatar at its end was added before)
+        self._span: slice | None = None
+        self._last = 0
 
     def choose(self, bodies: list[pymunk.Body]) -> None:
         self._want = np.array([b.id for b in bodies], dtype=np.int64)
@@ -98,10 +103,12 @@ class BodyMirror:
         self.data[:count] = fresh
         cp = self._cplx
         span = self._span
-        if span is not None:  # (one slice copy instead of a gather: the rope's bodies are in a run)
-            x, v = np.empty(len(self._index), dtype=complex), np.empty(len(self._index), dtype=complex)
+        if span is not None:  # (slice copies instead of a gather: the rope's bodies are in a run)
+            m, last = len(self._index), self._last
+            x, v = np.empty(m, dtype=complex), np.empty(m, dtype=complex)
             x[0], v[0] = anchor_z, anchor_v
-            x[1:], v[1:] = cp[span, 0], cp[span, 1]
+            x[1:m - 1], v[1:m - 1] = cp[span, 0], cp[span, 1]
+            x[m - 1], v[m - 1] = cp[last, 0], cp[last, 1]
             return x, v
         cp[count, 0] = anchor_z
         cp[count, 1] = anchor_v
@@ -129,15 +136,22 @@ class BodyMirror:
         self._index = np.array([len(ids)] + [where[int(i)] for i in self._want], dtype=np.intp)
         self._bodies = self._index[1:]
         b = self._bodies
-        run = b.size > 0 and bool(np.all(np.diff(b) == 1))
-        self._span = slice(int(b[0]), int(b[-1]) + 1) if run else None
+        run = b.size > 1 and bool(np.all(np.diff(b[:-1]) == 1))
+        self._span = slice(int(b[0]), int(b[-2]) + 1) if run else None
+        self._last = int(b[-1]) if b.size else 0
 
     def write(self, z: np.ndarray, v: np.ndarray) -> None:
         """Write back the bodies' rows of ``z``, ``v`` (as read: the anchor first, not written)."""
-        cp = self._cplx
-        idx = self._span if self._span is not None else self._bodies
-        cp[idx, 0] = z[1:]
-        cp[idx, 1] = v[1:]
+        cp, span = self._cplx, self._span
+        if span is not None:
+            last = self._last
+            cp[span, 0] = z[1:-1]
+            cp[span, 1] = v[1:-1]
+            cp[last, 0] = z[-1]
+            cp[last, 1] = v[-1]
+        else:
+            cp[self._bodies, 0] = z[1:]
+            cp[self._bodies, 1] = v[1:]
         arr = self._out._float_arr  # (as pymunk.batch.set_space_bodies: iterate from the first row)
         num = arr.num
         arr.num = 0
