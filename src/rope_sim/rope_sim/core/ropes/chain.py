@@ -195,7 +195,10 @@ class ChainRope(Rope):
         x, v = self._gather()
         grip = self.ctx.grip()  # N the avatar's feet hold now (0: not standing still on the ground)
         gravity = self.ctx.space.gravity  # (read once a substep: pymunk builds a Vec2d each time)
-        key = self._rest_key(h, grip, gravity)
+        # (not for an avatar standing on the ground: its feet, not the rope, set where it rests)
+        settling = abs(v[-1]) < SETTLE_SPEED and grip == 0.0
+        # what a resting substep depends on: only to recall the stored one or to store this one
+        key = self._rest_key(h, grip, gravity) if settling or not self.rest_memo.empty else None
         if key is None:
             self.rest_memo.clear()
         again = self.rest_memo.recall(key, x, v) if key is not None else None
@@ -209,8 +212,6 @@ class ChainRope(Rope):
         # predict with the new velocities (symplectic Euler), so gravity enters the projection
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
         xp = x + self._pending_gravity(h, gravity) * h
-        # (not for an avatar standing on the ground: its feet, not the rope, set where it rests)
-        settling = abs(v[-1]) < SETTLE_SPEED and grip == 0.0
         exact = SETTLE_ACCEL * h * h if settling else 0.0  # off the closest point by at most this (m)
         xn, lam = self._project(xp, w, alpha_t, h, v, exact)
         if grip > 0.0 and w[-1] > 0.0 and lam[-1] > 0.0 and (xn[-1] - xp[-1]).real != 0.0:

@@ -21,6 +21,11 @@ class RestMemo:
         self._memo: tuple | None = None
         self.hits = 0  # substeps in a row that reused the memo
 
+    @property
+    def empty(self) -> bool:
+        """Whether no settled substep is kept."""
+        return self._memo is None
+
     def clear(self) -> None:
         self._memo = None
         self.hits = 0
