@@ -20,7 +20,7 @@ import pytest
 from rope_sim import scenes
 from rope_sim.core import jit
 from rope_sim.core.ropes import chain_kernels as ck
-from rope_sim.core.ropes import chain_solver, contact
+from rope_sim.core.ropes import contact
 from rope_sim.core.ropes import warm_up
 from rope_sim.core.ropes.base import RopeOptions
 from rope_sim.core.ropes import linalg_kernels as lk
@@ -61,8 +61,9 @@ def recorded():
     _record(mp, sk, "closest", calls["closest"], every=1)  # (after a wrap: rare)
     _record(mp, contact, "push_out_kernel", calls["push_out"])
     try:
+        fine = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
         for world in (scenes.pendulum("spring"), scenes.hanging("rigid"), scenes.peg_pendulum("straight"),
-                      scenes.peg_pendulum("spring"), scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})):
+                      scenes.peg_pendulum("spring"), fine):
             if world.rope.kind == "straight":  # the straight rope through the kernels too
                 world.rope.ctx.options = RopeOptions(pinned_fast_path=False)
             world.step(240 if world.rope.kind == "straight" else 90)

@@ -142,7 +142,6 @@ def test_rope_collides_with_blocks_and_never_enters_one(kind):
     world = scenes.pendulum(kind, length=6.0, angle_deg=80.0, level=level)
     blocks = [b for b in level.blocks if b.x0 >= 20.9 and b.x1 <= 22.1]
     assert blocks
-    radius = world.rope.radius
     worst = 0.0
     for _ in range(240):
         world.step()
