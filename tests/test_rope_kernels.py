@@ -1,5 +1,5 @@
-"""The straight rope's scalar projection kernels (core/ropes/projection.py) against the same source
-run as plain Python (jit.python_version): what ROPE_SIM_JIT=0 runs. With the JIT off both sides
+"""The straight rope's kernels (the scalar projections of core/ropes/projection.py, the corner
+search of wrap.py and corners.py) against the same source run as plain Python (jit.python_version): what ROPE_SIM_JIT=0 runs. With the JIT off both sides
 are the same function and the comparison holds trivially."""
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from rope_sim import scenes
-from rope_sim.core import jit
-from rope_sim.core.ropes import chain_solver, grip, projection, straight
+from rope_sim.core import corners, jit
+from rope_sim.core.corners import CornerIndex
+from rope_sim.core.ropes import chain_solver, grip, projection, straight, wrap
 from rope_sim.core.world import World
 
 TOL_M = 1e-9  # m
@@ -87,6 +88,8 @@ def test_the_rope_moves_the_same_with_the_kernels_and_in_plain_python(scene, mon
             monkeypatch.setattr(projection, "grounded_kernel", counted(jit.python_version(projection.grounded_kernel)))
             monkeypatch.setattr(projection, "holds_sideways", jit.python_version(grip.holds_sideways))
             monkeypatch.setattr(straight, "project_pinned", counted(jit.python_version(projection.project_pinned)))
+            monkeypatch.setattr(wrap, "first_by_angle", counted(jit.python_version(wrap.first_by_angle)))
+            monkeypatch.setattr(corners, "grid_query", counted(jit.python_version(corners.grid_query)))
         if scene == "peg swing":
             world, inputs = scenes.peg_pendulum("straight", params={"rope.damping": 5.0}), [(0, 0)] * 400
         else:
@@ -103,6 +106,8 @@ def test_the_rope_moves_the_same_with_the_kernels_and_in_plain_python(scene, mon
 
     kernels, python = run(False), run(True)
     assert len(calls) > len(python)  # the plain-Python side did run
+    if scene == "peg swing":  # its sweeps met corners: the corner search ran as Python too
+        assert jit.python_version(wrap.first_by_angle) in calls and jit.python_version(corners.grid_query) in calls
     assert np.abs(kernels[:, :2] - python[:, :2]).max() < TOL_M
     assert np.abs(kernels[:, 2] - python[:, 2]).max() < 1e-6 * max(1.0, np.abs(python[:, 2]).max())
     assert (kernels[:, 3] == python[:, 3]).all()
@@ -114,7 +119,8 @@ def test_warm_up_compiles_what_the_rope_calls():
     # After projection.warm_up the straight rope's calls find their specializations ready: a
     # frame that compiled one would stall for seconds on a first start.
     projection.warm_up()
-    kernels = (projection.project_pinned, projection.closest_pinned, projection.grounded_kernel, grip.holds_sideways)
+    kernels = (projection.project_pinned, projection.closest_pinned, projection.grounded_kernel, grip.holds_sideways,
+               corners.grid_query, wrap.first_by_angle)
     before = [len(k.signatures) for k in kernels]
     assert all(before)
     world = _standing_reel_world()
@@ -122,3 +128,30 @@ def test_warm_up_compiles_what_the_rope_calls():
         world.set_input(*move)
         world.step()
     assert [len(k.signatures) for k in kernels] == before
+
+
+def test_corner_search_kernels_match_python():
+    # Random corners and swept triangles, some corners exactly on the sweep's first side (EDGE).
+    rng = np.random.default_rng(7)
+    pts = np.round(rng.uniform(0.0, 10.0, size=(400, 2)) / 0.32) * 0.32
+    index = CornerIndex(pts, 0.32)
+    kx, ky, nx, ny, cs, ce, order = index._dense
+    grid_py, first_py = jit.python_version(corners.grid_query), jit.python_version(wrap.first_by_angle)
+    found = {"none": 0, "hit": 0, "edge": 0}
+    for _ in range(300):
+        p, a0 = rng.uniform(-1.0, 11.0, 2), rng.uniform(-1.0, 11.0, 2)
+        if rng.random() < 0.3:  # a corner on the line p->a0: an edge candidate
+            a0 = p + 1.5 * (pts[rng.integers(len(pts))] - p)
+        a1 = a0 + rng.uniform(-3.0, 3.0, 2)
+        box = (min(p[0], a0[0], a1[0]), min(p[1], a0[1], a1[1]), max(p[0], a0[0], a1[0]), max(p[1], a0[1], a1[1]))
+        outs = np.zeros(len(pts), np.int64), np.zeros(len(pts), np.int64)
+        n = [g(*box, 0.32, kx, ky, nx, ny, cs, ce, order, pts, o) for g, o in zip((corners.grid_query, grid_py), outs)]
+        assert n[0] == n[1] and np.array_equal(outs[0][:n[0]], outs[1][:n[1]])
+        idx = outs[0][:n[0]]
+        d0, d1 = a0 - p, a1 - p
+        area = d0[0] * d1[1] - d0[1] * d1[0]
+        args = (*p, *a0, *a1, 1.0 if area > 0 else -1.0, math.hypot(*d0), math.hypot(*d1), pts, idx, -1)
+        k = wrap.first_by_angle(*args)
+        assert k == first_py(*args)
+        found["edge" if k == wrap.EDGE else "none" if k < 0 else "hit"] += 1
+    assert min(found.values()) > 0, found

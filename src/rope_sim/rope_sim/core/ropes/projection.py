@@ -14,8 +14,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .. import corners
 from ..jit import kernel
-from . import chain_solver
+from . import chain_solver, wrap
 from .coupling import bodies_inverse_mass
 from .grip import holds_sideways
 
@@ -145,6 +146,8 @@ def warm_up() -> None:
                        chain_solver.SHAKE_STALL)
     project_grounded((0j, 0.6 - 0.5j), (0.0, 0.2), 0.7, 1e-4, np.zeros(1), 10, 1e-9, 1.0)
     holds_sideways(0.0, 1.0)
+    corners.warm_up()
+    wrap.warm_up()
 
 
 # --- the whole polyline as one constraint (fixed points on moving bodies) ---------------------

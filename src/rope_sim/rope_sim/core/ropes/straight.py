@@ -66,6 +66,7 @@ from .projection import (SHAKE_MIN_COS, damp_general, project_general, project_g
 from .wrap import MAX_BOX_WRAPS, MAX_WRAPS, CornerFinder, Pivot, box_pivot, sweep_rest, unwound_length
 
 MIN_LAST = 0.01  # m: shortest rest length of the moving segment (reel-in clamps here)
+CLEAR_MARGIN = 1e-3  # m: the avatar's box must stay this far from every block to skip the push-out
 
 __all__ = ["MIN_LAST", "Pivot", "StraightRope"]
 
@@ -109,6 +110,12 @@ class StraightRope(Rope):
         self._fixed_ref = 0.0  # fixed length the moving segment's rest length is measured against
         self._moving = not anchor.is_static  # a fixed point on a non-static body: general solve
         self._body_v0: list = []  # (body, v, w) of dynamic fixed bodies before space.step
+        # The avatar's reach from its centre (its shapes' bounds), and a box its centre may roam
+        # without touching any static block: the push-out asks pymunk only near a block.
+        x, y = av.x, av.y
+        self._reach = max(max(b.right - x, x - b.left, b.top - y, y - b.bottom)
+                          for b in (sh.cache_bb() for sh in ctx.avatar.shapes))
+        self._clear: tuple | None = None
 
     @property
     def sweeps(self) -> int:
@@ -263,9 +270,30 @@ class StraightRope(Rope):
         p = self.ctx.avatar.position
         return np.array((p.x, p.y))
 
+    def _near_blocks(self, x: float, y: float) -> bool:
+        """Whether the avatar centred at (x, y) may overlap a static block (False: it cannot)."""
+        c = self._clear
+        if c is not None and c[0] < x < c[2] and c[1] < y < c[3]:
+            return False
+        b = self.ctx.blocks
+        if b is None or not len(b.x0):
+            return b is None
+        r = self._reach
+        # how far the avatar's box may move (in x and y alike) before it touches the nearest block
+        gap = np.maximum(np.maximum(b.x0 - (x + r), (x - r) - b.x1), np.maximum(b.y0 - (y + r), (y - r) - b.y1))
+        free = float(gap.min()) - CLEAR_MARGIN
+        if free <= 0.0:
+            self._clear = None
+            return True
+        self._clear = (x - free, y - free, x + free, y + free)
+        return False
+
     def _push_out(self) -> bool:
         """Move the avatar out of static solids it overlaps; drop its velocity into them."""
         av = self.ctx.avatar
+        p = av.position
+        if not self._near_blocks(p.x, p.y):
+            return False
         slop = self.ctx.space.collision_slop
         moved = False
         for shape in av.shapes:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
+from ..jit import kernel
 from .base import SOLID_MASK, Anchor
 
 PIVOT_EPS = 1e-3  # m: pivot offset from the corner, outward along the corner's diagonal
@@ -113,7 +114,18 @@ class CornerFinder:
         self.candidates += len(idx)
         if not len(idx):
             return None
-        c = index.points[idx]
+        k = first_by_angle(float(p[0]), float(p[1]), float(a0[0]), float(a0[1]), float(a1[0]), float(a1[1]),
+                           float(s), n0, n1, index.points, idx, exclude)
+        if k == EDGE:
+            return self._first_on_edge(p, a0, a1, d0, d1, n0, n1, s, idx, exclude)
+        if k < 0:
+            return None
+        i = int(idx[k])
+        return i, index.points[i], s
+
+    def _first_on_edge(self, p, a0, a1, d0, d1, n0, n1, s, idx, exclude):
+        """``first`` when a candidate lies on the old segment's line: the solid cells decide."""
+        c = self.index.points[idx]
         r = c - p
         nr = np.hypot(r[:, 0], r[:, 1])
         e = a1 - a0
@@ -137,6 +149,58 @@ class CornerFinder:
         near = cand[ang <= ang.min() + _TIE]
         k = int(near[np.argmax(nr[near])])  # collinear corners: the rope leaves at the farthest
         return int(idx[k]), c[k], s
+
+
+EDGE = -2  # first_by_angle: a candidate on the old segment's line, for the solid cells to decide
+
+
+@kernel
+def first_by_angle(px: float, py: float, a0x: float, a0y: float, a1x: float, a1y: float, s: float, n0: float,
+                   n1: float, points: np.ndarray, idx: np.ndarray, exclude: int) -> int:
+    """Of the candidate corners ``points[idx]``, the position in ``idx`` of the first by angle
+    from p->a0 strictly inside the swept triangle (p, a0, a1) winding by ``s``; -1: none; EDGE:
+    one lies on the line p->a0 exactly (CornerFinder decides that with the solid cells)."""
+    d0x, d0y, d1x, d1y = a0x - px, a0y - py, a1x - px, a1y - py
+    ex, ey = a1x - a0x, a1y - a0y
+    best_ang = np.inf
+    hits = 0
+    for m in range(len(idx)):
+        cx, cy = points[idx[m], 0], points[idx[m], 1]
+        rx, ry = cx - px, cy - py
+        nr = np.hypot(rx, ry)
+        side0 = s * (d0x * ry - d0y * rx)  # left of p->a0 (for s = +1)
+        side1 = s * (rx * d1y - ry * d1x)  # right of p->a1
+        side2 = s * (ex * (cy - a0y) - ey * (cx - a0x))  # p's side of a0->a1
+        tol0 = _SIN_TOL * n0 * nr
+        if not (side1 > _SIN_TOL * n1 * nr and side2 > 0.0 and nr > EXCLUDE_NEAR and idx[m] != exclude):
+            continue
+        if abs(side0) <= tol0:
+            return EDGE
+        if side0 > tol0:
+            hits += 1
+            best_ang = min(best_ang, np.arctan2(max(side0, 0.0), d0x * rx + d0y * ry))
+    if hits == 0:
+        return -1
+    # corners within _TIE of the first angle are one direction: the rope leaves at the farthest
+    best, best_nr = -1, -1.0
+    for m in range(len(idx)):
+        cx, cy = points[idx[m], 0], points[idx[m], 1]
+        rx, ry = cx - px, cy - py
+        nr = np.hypot(rx, ry)
+        side0 = s * (d0x * ry - d0y * rx)
+        side1 = s * (rx * d1y - ry * d1x)
+        side2 = s * (ex * (cy - a0y) - ey * (cx - a0x))
+        if not (side1 > _SIN_TOL * n1 * nr and side2 > 0.0 and nr > EXCLUDE_NEAR and idx[m] != exclude
+                and side0 > _SIN_TOL * n0 * nr):
+            continue
+        if np.arctan2(max(side0, 0.0), d0x * rx + d0y * ry) <= best_ang + _TIE and nr > best_nr:
+            best, best_nr = m, nr
+    return best
+
+
+def warm_up() -> None:
+    """Compile, or load from numba's cache, the wrap kernel with the argument types of the rope's calls."""
+    first_by_angle(0.0, 1.0, -1.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, np.array(((0.0, 0.5),)), np.zeros(1, np.int64), -1)
 
 
 def sweep_rest(p: np.ndarray, c: np.ndarray, a0: np.ndarray, a1: np.ndarray) -> np.ndarray:
