@@ -240,6 +240,7 @@ class _Rows:
 
 
 FLUSH_TIMEOUT = 2.0  # s
+FILE_BATCH_STEPS = 600  # a file has no viewer waiting: fewer, longer columns cost less a step
 
 
 class RerunObserver:
@@ -261,6 +262,7 @@ class RerunObserver:
         self.close_on_end = close_on_end
         self.measure_time = measure_time
         self._buf: dict[str, _Rows] = {}
+        self._index_cache: dict[tuple, list] = {}  # one flush's time columns by their rows' times
         self._inputs = _Rows()
         self._avatar = _Rows()
         self._rope = _Rows()
@@ -285,6 +287,7 @@ class RerunObserver:
         sink = _file_sink(path)
         rec = _new_stream(recording_id)
         rec.set_sinks(sink)
+        kw.setdefault("batch_steps", FILE_BATCH_STEPS)
         ob = cls(rec, **kw)
         ob.name = name
         return ob
@@ -484,9 +487,16 @@ class RerunObserver:
             buf = self._buf[name] = _Rows()
         buf.append(step, t, value)
 
-    @staticmethod
-    def _indexes(rows: "_Rows"):
-        return [rr.TimeColumn("step", sequence=rows.steps), rr.TimeColumn("sim_time", duration=rows.times)]
+    def _indexes(self, rows: "_Rows"):
+        # The series of one flush mostly share their steps: their time columns are built once.
+        # Nanoseconds rounded as rr.set_time rounds a float (Rerun's list path, element by element).
+        key = (tuple(rows.steps), tuple(rows.times))
+        cols = self._index_cache.get(key)
+        if cols is None:
+            nanos = np.round(np.asarray(rows.times, dtype=np.float64) * 1e9).astype(np.int64)
+            cols = self._index_cache[key] = [rr.TimeColumn("step", sequence=np.asarray(rows.steps, dtype=np.int64)),
+                                             rr.TimeColumn("sim_time", duration=nanos.astype("timedelta64[ns]"))]
+        return cols
 
     def _flush_spatial(self) -> None:
         rec = self.rec
@@ -538,6 +548,7 @@ class RerunObserver:
         if rows.steps:
             rec.send_columns("/inputs", indexes=self._indexes(rows), columns=rr.TextDocument.columns(text=rows.values))
             rows.clear()
+        self._index_cache.clear()
         self._pending = 0
 
     def on_end(self, world) -> None:
