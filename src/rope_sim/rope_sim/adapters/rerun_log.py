@@ -262,6 +262,7 @@ class RerunObserver:
         self.close_on_end = close_on_end
         self.measure_time = measure_time
         self._buf: dict[str, _Rows] = {}
+        self._last_cmd: tuple = (None, "")  # the last step's commands and their JSON
         self._index_cache: dict[tuple, list] = {}  # one flush's time columns by their rows' times
         self._inputs = _Rows()
         self._avatar = _Rows()
@@ -406,7 +407,10 @@ class RerunObserver:
             self._rope_logged = False
         self._log_aim(world, t)
         if step > 0 and (self._last_step is None or step > self._last_step):
-            self._inputs.append(step, t, json.dumps(world.last_commands, separators=(",", ":")))
+            cmd = world.last_commands
+            if cmd.get("actions") or cmd != self._last_cmd[0]:  # mostly the same input held: its text once
+                self._last_cmd = (cmd, json.dumps(cmd, separators=(",", ":")))
+            self._inputs.append(step, t, self._last_cmd[1])
         push = self._push
         push("avatar/speed", step, t, math.hypot(st.vx, st.vy))
         push("avatar/position/x", step, t, st.x)

@@ -98,9 +98,11 @@ class CornerFinder:
     def first(self, p: np.ndarray, a0: np.ndarray, a1: np.ndarray, exclude: int):
         """The first corner by angle from p->a0 inside the swept triangle (p, a0, a1), as
         (corner index, corner, winding sign), or None."""
-        d0, d1 = a0 - p, a1 - p
-        area = cross(d0, d1)
-        n0, n1 = math.hypot(*d0), math.hypot(*d1)
+        # Python floats: numpy's scalars cost more than this arithmetic (same IEEE results)
+        px, py, a0x, a0y, a1x, a1y = float(p[0]), float(p[1]), float(a0[0]), float(a0[1]), float(a1[0]), float(a1[1])
+        d0x, d0y, d1x, d1y = a0x - px, a0y - py, a1x - px, a1y - py
+        area = d0x * d1y - d0y * d1x
+        n0, n1 = math.hypot(d0x, d0y), math.hypot(d1x, d1y)
         if n0 < 1e-12 or n1 < 1e-12 or abs(area) <= _SIN_TOL * n0 * n1:
             return None
         s = 1 if area > 0 else -1
@@ -108,16 +110,13 @@ class CornerFinder:
         if index is None:
             return None
         self.sweeps += 1
-        xs = (p[0], a0[0], a1[0])
-        ys = (p[1], a0[1], a1[1])
-        idx = index.query(min(xs), min(ys), max(xs), max(ys))
+        idx = index.query(min(px, a0x, a1x), min(py, a0y, a1y), max(px, a0x, a1x), max(py, a0y, a1y))
         self.candidates += len(idx)
         if not len(idx):
             return None
-        k = first_by_angle(float(p[0]), float(p[1]), float(a0[0]), float(a0[1]), float(a1[0]), float(a1[1]),
-                           float(s), n0, n1, index.points, idx, exclude)
+        k = first_by_angle(px, py, a0x, a0y, a1x, a1y, float(s), n0, n1, index.points, idx, exclude)
         if k == EDGE:
-            return self._first_on_edge(p, a0, a1, d0, d1, n0, n1, s, idx, exclude)
+            return self._first_on_edge(p, a0, a1, a0 - p, a1 - p, n0, n1, s, idx, exclude)
         if k < 0:
             return None
         i = int(idx[k])
