@@ -412,3 +412,25 @@ def test_plain_python_projection_matches_the_numpy_one(scene):
     assert np.abs(fast[:, 4] - numpy_path[:, 4]).max() < 1e-6 * max(1.0, np.abs(numpy_path[:, 4]).max())
     assert (fast[:, 5] == numpy_path[:, 5]).all()
     assert np.ptp(fast[:, 1]) > 0.5 and fast[:, 4].max() > 10.0  # it moved, on a taut rope
+
+
+def test_push_out_skips_pymunk_only_where_no_block_can_touch_the_avatar():
+    # The push-out asks pymunk only when the avatar's box may overlap a static block: wherever it
+    # says no, pymunk's own query finds no static solid within the collision slop.
+    world = release_world(50.0, far_pegs=True)
+    rope, body, shape = world.rope, world.avatar.body, world.avatar.shape
+    rng = np.random.default_rng(3)
+    said = {True: 0, False: 0}
+    for k in range(3000):  # short random walks from random places: the cached boxes are reused and renewed
+        if k % 20 == 0:
+            x, y = rng.uniform(0.0, world.level.width), rng.uniform(0.0, world.level.height)
+        x, y = float(x + rng.normal(0.0, 0.03)), float(y + rng.normal(0.0, 0.03))
+        near = rope._near_blocks(x, y)
+        said[near] += 1
+        if not near:
+            body.position = (x, y)
+            hits = [i for i in world.space.shape_query(shape)
+                    if i.shape.body.body_type == body.STATIC and i.contact_point_set.points
+                    and max(-p.distance for p in i.contact_point_set.points) > 0.0]
+            assert not hits, (x, y)
+    assert said[True] > 100 and said[False] > 100, said

@@ -67,6 +67,7 @@ from .wrap import MAX_BOX_WRAPS, MAX_WRAPS, CornerFinder, Pivot, box_pivot, swee
 
 MIN_LAST = 0.01  # m: shortest rest length of the moving segment (reel-in clamps here)
 CLEAR_MARGIN = 1e-3  # m: the avatar's box must stay this far from every block to skip the push-out
+NEAR_BOX = 0.25  # m: the blocks near the avatar are looked up again when it has moved this far
 
 __all__ = ["MIN_LAST", "Pivot", "StraightRope"]
 
@@ -116,6 +117,7 @@ class StraightRope(Rope):
         self._reach = max(max(b.right - x, x - b.left, b.top - y, y - b.bottom)
                           for b in (sh.cache_bb() for sh in ctx.avatar.shapes))
         self._clear: tuple | None = None
+        self._near: tuple | None = None  # (x0, y0, x1, y1, blocks): the blocks near a box of centres
 
     @property
     def sweeps(self) -> int:
@@ -278,10 +280,19 @@ class StraightRope(Rope):
         b = self.ctx.blocks
         if b is None or not len(b.x0):
             return b is None
-        r = self._reach
+        r, m = self._reach, NEAR_BOX
+        near = self._near
+        if near is None or not (near[0] < x < near[2] and near[1] < y < near[3]):
+            # the blocks within 2m of the avatar's box: any other stays more than m away while its
+            # centre keeps within m of here
+            idx = b.near(x - r - 2 * m, y - r - 2 * m, x + r + 2 * m, y + r + 2 * m)
+            near = self._near = (x - m, y - m, x + m, y + m,
+                                 [(float(b.x0[i]), float(b.y0[i]), float(b.x1[i]), float(b.y1[i])) for i in idx])
         # how far the avatar's box may move (in x and y alike) before it touches the nearest block
-        gap = np.maximum(np.maximum(b.x0 - (x + r), (x - r) - b.x1), np.maximum(b.y0 - (y + r), (y - r) - b.y1))
-        free = float(gap.min()) - CLEAR_MARGIN
+        free = m
+        for x0, y0, x1, y1 in near[4]:
+            free = min(free, max(x0 - (x + r), (x - r) - x1, y0 - (y + r), (y - r) - y1))
+        free -= CLEAR_MARGIN
         if free <= 0.0:
             self._clear = None
             return True
