@@ -221,7 +221,8 @@ class StraightRope(Rope):
 
     def post_substep(self, h: float) -> None:
         av = self.ctx.avatar
-        a1 = np.array((av.position.x, av.position.y))
+        pos = av.position  # (each read of a pymunk property builds a new Vec2d: read once)
+        a1 = np.array((pos.x, pos.y))
         # Chipmunk moves positions with the velocity from before the step and adds gravity and
         # contact impulses to the velocity after. The projection needs the position predicted
         # with the new velocity (symplectic Euler, as position-based dynamics assumes);
@@ -252,7 +253,7 @@ class StraightRope(Rope):
         stretch = math.hypot(av.x - q[0], av.y - q[1]) - self._last_rest - self._reel_pending
         self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
         self.anchor_force = self.tension
-        self._a0 = self._avatar_pos()
+        self._a0 = np.array((av.x, av.y))
 
     def _contact_rounds(self, h: float, lam: np.ndarray) -> None:
         """The projection can pull the avatar into a block it is pressed against (pymunk solved
@@ -353,7 +354,8 @@ class StraightRope(Rope):
         """The moving segment from a static point ``q``, in plain Python."""
         av = self.ctx.avatar
         w1 = 1.0 / av.mass
-        v1 = complex(av.velocity.x, av.velocity.y)
+        vel = av.velocity
+        v1 = complex(vel.x, vel.y)
         rest = self._last_rest
         alpha_t = rest / self._stiffness / (h * h)
         iterations = int(self.ctx.params()["physics.iterations"])
