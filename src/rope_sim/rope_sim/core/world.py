@@ -447,7 +447,8 @@ class World:
         """Total mechanical energy of avatar and rope (J), potential energy from y = 0."""
         g = self._params["gravity"]
         b = self.avatar.body
-        e = 0.5 * b.mass * (b.velocity.x ** 2 + b.velocity.y ** 2) + b.mass * g * b.position.y
+        v, m = b.velocity, b.mass  # (each read of a pymunk property builds a new Vec2d: read once)
+        e = 0.5 * m * (v.x ** 2 + v.y ** 2) + m * g * b.position.y
         if self.rope is not None:
             e += self.rope.energy(g)
         if self.objects is not None:

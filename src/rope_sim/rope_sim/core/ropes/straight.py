@@ -482,8 +482,8 @@ class StraightRope(Rope):
         return None
 
     def energy(self, gravity: float) -> float:
-        av = self.ctx.avatar.position
-        d = math.hypot(av.x - self._last_point()[0], av.y - self._last_point()[1])
+        av, q = self.ctx.avatar.position, self._last_point()
+        d = math.hypot(av.x - q[0], av.y - q[1])
         stretch = max(d - self._last_rest, 0.0)
         return 0.5 * self._stiffness / self._last_rest * stretch * stretch
 
