@@ -235,7 +235,8 @@ class World:
         if dist < 1e-3:
             return self._reject(d, "anchor coincides with the avatar")
         # The rope starts straight: it must not start inside a block (fire() has this by construction).
-        short = ((ax - p.x) * (1 - 2 * ATTACH_TOLERANCE / dist) + p.x, (ay - p.y) * (1 - 2 * ATTACH_TOLERANCE / dist) + p.y)
+        keep = 1 - 2 * ATTACH_TOLERANCE / dist
+        short = ((ax - p.x) * keep + p.x, (ay - p.y) * keep + p.y)
         if dist > 4 * ATTACH_TOLERANCE and self.space.segment_query_first(
                 (p.x, p.y), short, 0.0, pymunk.ShapeFilter(mask=SOLID_MASK)) is not None:
             return self._reject(d, f"the straight line from the avatar to ({ax}, {ay}) passes through a block")
@@ -447,7 +448,8 @@ class World:
         """Total mechanical energy of avatar and rope (J), potential energy from y = 0."""
         g = self._params["gravity"]
         b = self.avatar.body
-        e = 0.5 * b.mass * (b.velocity.x ** 2 + b.velocity.y ** 2) + b.mass * g * b.position.y
+        v, m = b.velocity, b.mass  # (each read of a pymunk property builds a new Vec2d: read once)
+        e = 0.5 * m * (v.x ** 2 + v.y ** 2) + m * g * b.position.y
         if self.rope is not None:
             e += self.rope.energy(g)
         if self.objects is not None:

@@ -66,6 +66,8 @@ from .projection import (SHAKE_MIN_COS, damp_general, project_general, project_g
 from .wrap import MAX_BOX_WRAPS, MAX_WRAPS, CornerFinder, Pivot, box_pivot, sweep_rest, unwound_length
 
 MIN_LAST = 0.01  # m: shortest rest length of the moving segment (reel-in clamps here)
+CLEAR_MARGIN = 1e-3  # m: the avatar's box must stay this far from every block to skip the push-out
+NEAR_BOX = 0.25  # m: the blocks near the avatar are looked up again when it has moved this far
 
 __all__ = ["MIN_LAST", "Pivot", "StraightRope"]
 
@@ -109,6 +111,13 @@ class StraightRope(Rope):
         self._fixed_ref = 0.0  # fixed length the moving segment's rest length is measured against
         self._moving = not anchor.is_static  # a fixed point on a non-static body: general solve
         self._body_v0: list = []  # (body, v, w) of dynamic fixed bodies before space.step
+        # The avatar's reach from its centre (its shapes' bounds), and a box its centre may roam
+        # without touching any static block: the push-out asks pymunk only near a block.
+        x, y = av.x, av.y
+        self._reach = max(max(b.right - x, x - b.left, b.top - y, y - b.bottom)
+                          for b in (sh.cache_bb() for sh in ctx.avatar.shapes))
+        self._clear: tuple | None = None
+        self._near: tuple | None = None  # (x0, y0, x1, y1, blocks): the blocks near a box of centres
 
     @property
     def sweeps(self) -> int:
@@ -212,7 +221,8 @@ class StraightRope(Rope):
 
     def post_substep(self, h: float) -> None:
         av = self.ctx.avatar
-        a1 = np.array((av.position.x, av.position.y))
+        pos = av.position  # (each read of a pymunk property builds a new Vec2d: read once)
+        a1 = np.array((pos.x, pos.y))
         # Chipmunk moves positions with the velocity from before the step and adds gravity and
         # contact impulses to the velocity after. The projection needs the position predicted
         # with the new velocity (symplectic Euler, as position-based dynamics assumes);
@@ -243,7 +253,7 @@ class StraightRope(Rope):
         stretch = math.hypot(av.x - q[0], av.y - q[1]) - self._last_rest - self._reel_pending
         self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
         self.anchor_force = self.tension
-        self._a0 = self._avatar_pos()
+        self._a0 = np.array((av.x, av.y))
 
     def _contact_rounds(self, h: float, lam: np.ndarray) -> None:
         """The projection can pull the avatar into a block it is pressed against (pymunk solved
@@ -263,9 +273,39 @@ class StraightRope(Rope):
         p = self.ctx.avatar.position
         return np.array((p.x, p.y))
 
+    def _near_blocks(self, x: float, y: float) -> bool:
+        """Whether the avatar centred at (x, y) may overlap a static block (False: it cannot)."""
+        c = self._clear
+        if c is not None and c[0] < x < c[2] and c[1] < y < c[3]:
+            return False
+        b = self.ctx.blocks
+        if b is None or not len(b.x0):
+            return b is None
+        r, m = self._reach, NEAR_BOX
+        near = self._near
+        if near is None or not (near[0] < x < near[2] and near[1] < y < near[3]):
+            # the blocks within 2m of the avatar's box: any other stays more than m away while its
+            # centre keeps within m of here
+            idx = b.near(x - r - 2 * m, y - r - 2 * m, x + r + 2 * m, y + r + 2 * m)
+            near = self._near = (x - m, y - m, x + m, y + m,
+                                 [(float(b.x0[i]), float(b.y0[i]), float(b.x1[i]), float(b.y1[i])) for i in idx])
+        # how far the avatar's box may move (in x and y alike) before it touches the nearest block
+        free = m
+        for x0, y0, x1, y1 in near[4]:
+            free = min(free, max(x0 - (x + r), (x - r) - x1, y0 - (y + r), (y - r) - y1))
+        free -= CLEAR_MARGIN
+        if free <= 0.0:
+            self._clear = None
+            return True
+        self._clear = (x - free, y - free, x + free, y + free)
+        return False
+
     def _push_out(self) -> bool:
         """Move the avatar out of static solids it overlaps; drop its velocity into them."""
         av = self.ctx.avatar
+        p = av.position
+        if not self._near_blocks(p.x, p.y):
+            return False
         slop = self.ctx.space.collision_slop
         moved = False
         for shape in av.shapes:
@@ -314,7 +354,8 @@ class StraightRope(Rope):
         """The moving segment from a static point ``q``, in plain Python."""
         av = self.ctx.avatar
         w1 = 1.0 / av.mass
-        v1 = complex(av.velocity.x, av.velocity.y)
+        vel = av.velocity
+        v1 = complex(vel.x, vel.y)
         rest = self._last_rest
         alpha_t = rest / self._stiffness / (h * h)
         iterations = int(self.ctx.params()["physics.iterations"])
@@ -441,8 +482,8 @@ class StraightRope(Rope):
         return None
 
     def energy(self, gravity: float) -> float:
-        av = self.ctx.avatar.position
-        d = math.hypot(av.x - self._last_point()[0], av.y - self._last_point()[1])
+        av, q = self.ctx.avatar.position, self._last_point()
+        d = math.hypot(av.x - q[0], av.y - q[1])
         stretch = max(d - self._last_rest, 0.0)
         return 0.5 * self._stiffness / self._last_rest * stretch * stretch
 
