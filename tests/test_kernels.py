@@ -253,11 +253,11 @@ def test_a_second_start_compiles_nothing():
 
 def test_a_rope_type_loads_only_its_own_kernels():
     straight_only = _stats("straight")
-    assert "rope_sim.core.ropes.shake_kernels.project" in straight_only
+    assert "rope_sim.core.ropes.projection.project_pinned" in straight_only
     assert not any(k.startswith("rope_sim.core.ropes.chain_kernels.gauss") for k in straight_only)
     chain_only = _stats("spring")
     assert "rope_sim.core.ropes.chain_kernels.gauss_newton" in chain_only
-    assert "rope_sim.core.ropes.shake_kernels.project" not in chain_only
+    assert "rope_sim.core.ropes.projection.project_pinned" not in chain_only
 
 
 def test_a_read_only_install_caches_in_the_user_cache_directory(tmp_path):

@@ -43,10 +43,10 @@ def warm_up(kinds=KINDS) -> str:
     from ..core import ropes
 
     fn = getattr(ropes, "warm_up", None)
-    for kind in kinds:
-        if fn is not None:
-            fn(kind)
-        else:  # until the core has its own warm-up: a short swing runs every kernel it needs
+    if fn is not None:
+        fn(*kinds)  # (all at once: what the cache lacks compiles side by side)
+    else:  # until the core has its own warm-up: a short swing runs every kernel it needs
+        for kind in kinds:
             scenes.pendulum(kind, 6.0, 60.0).step(10)
     return "rope_sim.core.ropes.warm_up" if fn is not None else "a 10-frame swing per model"
 

@@ -9,10 +9,17 @@ solver and not two kept in step by hand.
 Compiled code is cached (``cache=True``): numba writes it beside the source in ``__pycache__``,
 or, when the install is read-only, in a user cache directory (numba's own fallback;
 ``NUMBA_CACHE_DIR`` overrides both). numba ships manylinux wheels, so no compiler is needed.
+
+A kernel called from another kernel is specialized on its arguments' types, never on their
+values: a constant argument (``max_abs(r, 0, n, 1)``) would otherwise compile a specialization of
+its own for each constant (numba types a literal as ``Literal[int](0)``), the same machine code
+for a second time.
 """
 from __future__ import annotations
 
 import os
+import threading
+from contextlib import contextmanager
 from typing import Callable, TypeVar
 
 F = TypeVar("F", bound=Callable)
@@ -20,6 +27,12 @@ F = TypeVar("F", bound=Callable)
 ENABLED = os.environ.get("ROPE_SIM_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
 
 KERNELS: list = []  # every kernel made so far (numba dispatchers, or the plain functions)
+_DISPATCHER = None
+_LOCAL = threading.local()  # .cache_only: this thread may load kernels from the cache, not compile
+
+
+class NotCached(RuntimeError):
+    """A kernel would have compiled inside ``cache_only()``: the cache has no such specialization."""
 
 
 def kernel(fn: F) -> F:
@@ -31,11 +44,54 @@ def kernel(fn: F) -> F:
     if not ENABLED:
         KERNELS.append(fn)
         return fn
-    import numba
-
-    compiled = numba.njit(cache=True, nogil=True)(fn)
+    compiled = _dispatcher_class()(py_func=fn, locals={}, targetoptions={"nopython": True, "nogil": True, "boundscheck": None})
+    compiled.enable_caching()
+    _refuse_in_cache_only(compiled)
     KERNELS.append(compiled)
     return compiled
+
+
+def _dispatcher_class():
+    """numba's CPU dispatcher (what ``numba.njit`` makes), typing calls from other kernels without
+    literal values (module docstring)."""
+    global _DISPATCHER
+    if _DISPATCHER is None:
+        from numba.core import types
+        from numba.core.registry import CPUDispatcher
+
+        class Kernel(CPUDispatcher):
+            def get_call_template(self, args, kws):
+                return super().get_call_template(tuple(types.unliteral(a) for a in args),
+                                                 {k: types.unliteral(v) for k, v in kws.items()})
+
+        _DISPATCHER = Kernel
+    return _DISPATCHER
+
+
+def _refuse_in_cache_only(dispatcher) -> None:
+    """Make ``dispatcher`` raise NotCached instead of compiling while its thread is in
+    ``cache_only()`` (numba tries its disk cache first, then calls the compiler)."""
+    compiler = dispatcher._compiler
+    compile_ = compiler.compile
+
+    def compile_unless_cache_only(args, return_type):
+        if getattr(_LOCAL, "cache_only", False):
+            raise NotCached(f"{dispatcher.py_func.__qualname__}{tuple(args)} is not in the cache")
+        return compile_(args, return_type)
+
+    compiler.compile = compile_unless_cache_only
+
+
+@contextmanager
+def cache_only():
+    """Within this block (in this thread), kernels load from the on-disk cache or raise NotCached;
+    nothing compiles. Other threads compile as usual."""
+    before = getattr(_LOCAL, "cache_only", False)
+    _LOCAL.cache_only = True
+    try:
+        yield
+    finally:
+        _LOCAL.cache_only = before
 
 
 def cache_stats() -> dict[str, tuple[int, int]]:

@@ -233,9 +233,9 @@ def run(scn: Scenario, observers: Iterable[Observer] = ()) -> dict:
     world = build_world(scn)
     params = dict(world.params)
     # compile or load the kernels of every rope type the scenario can fire before the clock starts
-    kinds = {params["rope.type"]} | {e.set["rope.type"] for e in scn.inputs if e.set and "rope.type" in e.set}
-    for kind in sorted(kinds):
-        warm_up(kind)
+    sets = [params] + [e.set for e in scn.inputs if e.set]
+    kinds = {s["rope.type"] for s in sets if "rope.type" in s}
+    warm_up(*sorted(kinds), explicit=any(s.get("rope.spring_method") == "explicit" for s in sets))
     wall0 = time.perf_counter()
     for ob in observers:
         ob.on_start(world, scn)

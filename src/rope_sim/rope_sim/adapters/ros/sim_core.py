@@ -184,8 +184,7 @@ def _warm_ropes() -> None:
     from rope_sim.core.ropes import warm_up
     from rope_sim.core.ropes.warm import KINDS
 
-    for kind in KINDS:
-        warm_up(kind)
+    warm_up(*KINDS, explicit=True)  # (a user may switch rope.spring_method while it runs)
 
 
 class SimCore:

@@ -7,7 +7,7 @@ chain_solver.py  the chain's length projection, damping and swing restoration (c
 chain_kernels.py, shake_kernels.py, motion_kernels.py, linalg_kernels.py
                  the compiled kernels (core/jit.py): projections, SHAKE, velocities, banded solves
 rest.py          a resting chain reuses its last substep
-warm.py          warm_up(kind): compile or load a rope type's kernels before the first frame
+warm.py          warm_up(*kinds): compile (side by side) or load rope types' kernels before the first frame
 contact.py       rope points against the level's blocks
 straight.py      the straight rope's state and hooks
 wrap.py          where the straight rope wraps and unwraps
