@@ -27,12 +27,24 @@ F = TypeVar("F", bound=Callable)
 ENABLED = os.environ.get("ROPE_SIM_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
 
 KERNELS: list = []  # every kernel made so far (numba dispatchers, or the plain functions)
-_DISPATCHER = None
 _LOCAL = threading.local()  # .cache_only: this thread may load kernels from the cache, not compile
 
 
 class NotCached(RuntimeError):
     """A kernel would have compiled inside ``cache_only()``: the cache has no such specialization."""
+
+
+if ENABLED:
+    from numba.core import types
+    from numba.core.registry import CPUDispatcher
+
+    class Kernel(CPUDispatcher):
+        """numba's CPU dispatcher (what ``numba.njit`` makes), typing calls from other kernels
+        without literal values (module docstring)."""
+
+        def get_call_template(self, args, kws):
+            return super().get_call_template(tuple(types.unliteral(a) for a in args),
+                                             {k: types.unliteral(v) for k, v in kws.items()})
 
 
 def kernel(fn: F) -> F:
@@ -44,28 +56,12 @@ def kernel(fn: F) -> F:
     if not ENABLED:
         KERNELS.append(fn)
         return fn
-    compiled = _dispatcher_class()(py_func=fn, locals={}, targetoptions={"nopython": True, "nogil": True, "boundscheck": None})
+    options = {"nopython": True, "nogil": True, "boundscheck": None}  # numba.njit(nogil=True)'s
+    compiled = Kernel(py_func=fn, locals={}, targetoptions=options)
     compiled.enable_caching()
     _refuse_in_cache_only(compiled)
     KERNELS.append(compiled)
     return compiled
-
-
-def _dispatcher_class():
-    """numba's CPU dispatcher (what ``numba.njit`` makes), typing calls from other kernels without
-    literal values (module docstring)."""
-    global _DISPATCHER
-    if _DISPATCHER is None:
-        from numba.core import types
-        from numba.core.registry import CPUDispatcher
-
-        class Kernel(CPUDispatcher):
-            def get_call_template(self, args, kws):
-                return super().get_call_template(tuple(types.unliteral(a) for a in args),
-                                                 {k: types.unliteral(v) for k, v in kws.items()})
-
-        _DISPATCHER = Kernel
-    return _DISPATCHER
 
 
 def _refuse_in_cache_only(dispatcher) -> None:
