@@ -254,7 +254,7 @@ def test_step_stats_report_cpu_share_and_real_time_factor():
     assert stats.report(now=102.0, sim_t=3.0)["step_time_mean_ms"] == 0.0  # a new interval
 
 
-def test_kernel_warm_up_hook_calls_ropes_warm_up_when_present(monkeypatch):
+def test_kernel_warm_up_hook_warms_every_kind_in_order_and_survives_a_failure(monkeypatch):
     from rope_sim import sim as sim_main
     from rope_sim.core import ropes
 
@@ -268,21 +268,19 @@ def test_kernel_warm_up_hook_calls_ropes_warm_up_when_present(monkeypatch):
         debug = warning
 
     assert sim_main._warm_up_order("rigid") == ["rigid", "spring", "straight"]
-    monkeypatch.delattr(ropes, "warm_up", raising=False)
     log = Log()
-    sim_main._warm_up_kernels(["spring"], log)  # absent: nothing happens
-    assert log.lines == []
     warmed = []
 
-    def warm_up(kind):
-        warmed.append(kind)
-        if kind == "straight":
+    def warm_up(*kinds, explicit=False):
+        warmed.append(kinds[0] if kinds else ("explicit" if explicit else None))
+        if kinds == ("straight",):
             raise RuntimeError("no compiler")
         return 0.5
 
-    monkeypatch.setattr(ropes, "warm_up", warm_up, raising=False)
+    monkeypatch.setattr(ropes, "warm_up", warm_up)
     sim_main._start_warm_up(["spring", "straight", "rigid"], log).join(WAIT)
-    assert warmed == ["spring", "straight", "rigid"]  # a failure does not stop the others
+    # the next fire's type first, the others, then the explicit spring law; a failure stops none
+    assert warmed == ["spring", "straight", "rigid", "explicit"]
     assert any("straight failed" in line and "no compiler" in line for line in log.lines)
 
 

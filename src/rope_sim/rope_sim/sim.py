@@ -89,20 +89,13 @@ def _warm_up_order(first: str) -> list[str]:
 
 
 def _warm_up_kernels(kinds, log) -> None:
-    """Compile (or load from the cache) the compiled rope kernels of ``kinds`` off the step's
-    path, so the first fire of each kind does not stall the live sim. Does nothing while
-    ``rope_sim.core.ropes`` has no ``warm_up(kind) -> float`` (seconds taken)."""
-    try:
-        from rope_sim.core import ropes
-    except Exception as exc:  # noqa: BLE001 -- never fatal: the sim runs, the first fire compiles instead
-        log.warning(f"kernel warm-up skipped: {type(exc).__name__}: {exc}")
-        return
-    warm_up = getattr(ropes, "warm_up", None)
-    if warm_up is None:
-        return
-    for kind in kinds:
+    """Compile (or load from the cache) the compiled rope kernels of ``kinds``, then the explicit
+    spring law's, off the step's path, so the first fire of each does not stall the live sim."""
+    from rope_sim.core.ropes import warm_up
+
+    for kind in [*kinds, "explicit springs"]:
         try:
-            took = warm_up(kind)
+            took = warm_up(explicit=True) if kind == "explicit springs" else warm_up(kind)
         except Exception as exc:  # noqa: BLE001 -- one kind failing must not stop the others
             log.warning(f"kernel warm-up of {kind} failed: {type(exc).__name__}: {exc}")
             continue
