@@ -36,15 +36,9 @@ def machine_info() -> dict:
     import pymunk
     import scipy
 
-    cpu = "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    from ..sweep.ident import cpu_model
+
+    cpu = cpu_model("unknown")
     try:
         import Box2D
         box2d = getattr(Box2D, "__version__", "?")

@@ -74,15 +74,18 @@ def commit() -> str:
         return ""
 
 
-@functools.lru_cache(maxsize=None)
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
+def cpu_model(default: str | None = None) -> str:
+    """The processor's model name from /proc/cpuinfo (``default``, or platform's name, elsewhere)."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
                 if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return f"{socket.gethostname()} ({cpu}, {platform.system()} {platform.release()})"
+    return default if default is not None else (platform.processor() or platform.machine())
+
+
+@functools.lru_cache(maxsize=None)
+def machine() -> str:
+    return f"{socket.gethostname()} ({cpu_model()}, {platform.system()} {platform.release()})"

@@ -22,11 +22,8 @@ SPEC_KEYS = {"description", "scenario", "set", "grid", "zip", "repeats", "durati
 MAX_RUNS = 1_000_000  # a guard against a typo turning a grid into billions of runs
 
 
-class SpecError(ValueError):
-    def __init__(self, path: str, fieldname: str, problem: str):
-        where = f"field '{fieldname}': " if fieldname else ""
-        super().__init__(f"{path}: {where}{problem}")
-        self.path, self.field, self.problem = path, fieldname, problem
+class SpecError(ScenarioError):
+    """A bad sweep spec: the file and the field named, as the scenario runner names them."""
 
 
 @dataclass(frozen=True)

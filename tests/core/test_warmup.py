@@ -17,7 +17,7 @@ import pytest
 from rope_sim.core import jit
 
 pytestmark = pytest.mark.skipif(not jit.ENABLED, reason="about compiled kernels")
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 START = textwrap.dedent("""
     import dataclasses, json, sys
