@@ -401,3 +401,12 @@ def test_accuracy_errors_in_parallel_equal_the_serial_errors():
     rows = A.measure(jobs[:2], True, quiet=True, workers=2)
     assert [r["error"] for r in rows] == [r["error"] for r in serial[:2]]
     assert all(0 < r["cost"] < float("inf") for r in rows)
+
+
+def test_the_benchmark_compares_tables_with_a_nan_equal_to_a_nan():
+    from rope_sim.bench.sweepbench import same_values
+
+    nan = float("nan")
+    assert same_values([[1.0, nan, "x"]], [[1.0, float("nan"), "x"]])  # a failed run's NaN, pickled back
+    assert not same_values([[1.0, nan]], [[1.0, 2.0]])
+    assert not same_values([[1.0]], [[1.0 + 1e-16 * 4]])

@@ -11,6 +11,7 @@
 """
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import time
@@ -62,6 +63,15 @@ def _timed(fn):
     return out, time.perf_counter() - t0
 
 
+def same_values(a: list[list], b: list[list]) -> bool:
+    """Whether two tables hold the same values, a NaN equal to a NaN (``==`` says a failed run's
+    NaN differs from the same NaN after it came back from a worker)."""
+    def key(v):
+        return ("nan",) if isinstance(v, float) and math.isnan(v) else v
+
+    return [[key(v) for v in row] for row in a] == [[key(v) for v in row] for row in b]
+
+
 def parallel_rows(quick: bool, workers: int, quiet: bool) -> list[dict]:
     from . import accuracy as A
     from . import stability as S
@@ -72,14 +82,14 @@ def parallel_rows(quick: bool, workers: int, quiet: bool) -> list[dict]:
     keys = ("mark", "why", "max_stretch", "frames")
     serial, w1 = _timed(lambda: S.grid_results(jobs, seconds, quiet=quiet, workers=1))
     pooled, wn = _timed(lambda: S.grid_results(jobs, seconds, quiet=quiet, workers=workers))
-    same = [[r[k] for k in keys] for r in serial.values()] == [[r[k] for k in keys] for r in pooled.values()]
+    same = same_values([[r[k] for k in keys] for r in serial.values()], [[r[k] for k in keys] for r in pooled.values()])
     rows.append({"part": "stability grid", "runs": len(jobs), "workers": workers, "serial_wall": w1,
                  "parallel_wall": wn, "ratio": wn / w1, "identical": same})
     ajobs = A.plan(quick)
     keys = ("error", "value", "reference", "failed")
     serial, w1 = _timed(lambda: A.error_rows(ajobs, quick, quiet=quiet, workers=1))
     pooled, wn = _timed(lambda: A.error_rows(ajobs, quick, quiet=quiet, workers=workers))
-    same = [[r.get(k) for k in keys] for r in serial] == [[r.get(k) for k in keys] for r in pooled]
+    same = same_values([[r.get(k) for k in keys] for r in serial], [[r.get(k) for k in keys] for r in pooled])
     rows.append({"part": "accuracy errors", "runs": len(ajobs), "workers": workers, "serial_wall": w1,
                  "parallel_wall": wn, "ratio": wn / w1, "identical": same})
     return rows
