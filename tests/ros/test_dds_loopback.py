@@ -5,15 +5,16 @@ tables (``/proc/<pid>/fd`` and ``/proc/<pid>/net/udp``, the same data as ``ss -u
 plain rclpy client (no rope_sim settings: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` or nothing,
 as a user's ``ros2 param`` shell has) reached the ``/world`` parameter services, so discovery and
 the data paths are all open by then. Every socket the sim reads is on 127.0.0.1. The two that are
-not (rmw_fastrtps' own UDPv4 transport under the LOCALHOST range: one on 0.0.0.0, one on the
+not (rmw_fastrtps' own UDPv4 transport under the LOCALHOST range: one on the wildcard address, one on the
 machine's external address) are shown to be send sockets nothing is taken from: no thread of
 the process waits on them (``/proc/<pid>/task/*/syscall``), and datagrams sent over loopback to
-the one on 0.0.0.0 stay in its kernel queue while those sent to a DDS receive socket are taken.
+the wildcard one stay in its kernel queue while those sent to a DDS receive socket are taken.
 A control run with ``ROPE_SIM_DDS=network`` shows that both checks see sockets beyond the
 loopback interface being read when they are.
 """
 from __future__ import annotations
 
+import ipaddress
 import json
 import os
 import subprocess
@@ -40,6 +41,7 @@ from rcl_interfaces.srv import GetParameters, ListParameters
 
 rclpy.init()
 node = rclpy.create_node("plain_param_client")
+
 def call(srv, name, req):
     cli = node.create_client(srv, name)
     if not cli.wait_for_service(timeout_sec=float(sys.argv[1])):
@@ -56,6 +58,11 @@ got = call(GetParameters, "/world/get_parameters", GetParameters.Request(names=[
 print(json.dumps({"names": sorted(names), "physics.rate": got.values[0].integer_value}))
 node.destroy_node(); rclpy.shutdown()
 '''
+
+
+def _unspecified(ip: str) -> bool:
+    """Whether ``ip`` is the wildcard address a socket binds to listen on every interface."""
+    return ipaddress.ip_address(ip).is_unspecified
 
 
 def plain_env(domain: int, discovery_range: str | None = "LOCALHOST") -> dict:
@@ -98,7 +105,7 @@ def check_nothing_foreign_is_read(pid: int) -> dict:
     receivers = [s for s in socks if s.fd in read]
     assert receivers, ("no thread waits on any socket: the thread listing is broken", socks, threads)
     assert all(s.loopback for s in receivers), (receivers, threads)
-    wildcard = [s for s in foreign if s.ip in ("0.0.0.0", "::")]
+    wildcard = [s for s in foreign if _unspecified(s.ip)]
     if wildcard:
         # The clock is a socket the process does read: once the datagrams sent to it at the same
         # time are taken, the process had its chance to take the others too.
@@ -236,10 +243,10 @@ def test_sim_reads_only_loopback_and_a_plain_client_reaches_it(tmp_path, ros_dom
     assert "physics.rate" in answer["names"] and answer["physics.rate"] > 0
     assert all(kind == "udp" for kind, _, _ in found), found
     # What stays off 127.0.0.1 is rmw_fastrtps' LOCALHOST transport's send sockets: at most one on
-    # 0.0.0.0 and one per address of this machine, none of them read (checked above).
+    # the wildcard address and one per address of this machine, none of them read (checked above).
     foreign = checked["foreign"]
-    assert sum(s.ip == "0.0.0.0" for s in foreign) <= 1, foreign
-    assert all(s.ip in _host_addresses() | {"0.0.0.0"} for s in foreign), foreign
+    assert sum(_unspecified(s.ip) for s in foreign) <= 1, foreign
+    assert all(s.ip in _host_addresses() or _unspecified(s.ip) for s in foreign), foreign
     # Shared memory stays the transport between processes of this machine.
     assert any(m.startswith("/dev/shm/fastrtps_") for m in maps), maps
 
@@ -264,7 +271,7 @@ def test_network_mode_is_the_opt_out_and_the_checks_see_it(tmp_path, ros_domain_
         check=wildcard_read)
     print("sim sockets, ROPE_SIM_DDS=network:", found)
     assert "physics.rate" in answer["names"]
-    assert {ip for _, ip, _ in found} - {LOOPBACK_IP}, found  # 0.0.0.0 and the host's addresses
+    assert {ip for _, ip, _ in found} - {LOOPBACK_IP}, found  # the wildcard and the host's addresses
     # The thread listing that finds nothing foreign read in loopback mode finds it here.
     assert read_foreign, threads
 

@@ -191,7 +191,7 @@ def test_live_spec_only_loopback():
 LIVE_SPECS = ["serve", "serve:9877", " serve ", "serve:99999", "serve:0", "serve:", "serve:-1",
               "serve:notaport", "rerun+http://127.0.0.1:9876/proxy", "rerun+https://localhost:9/proxy",
               "rerun://127.0.0.1:9/proxy", "rerun+http://[::1]:9876/proxy",
-              "rerun+http://127.0.0.1:99999/proxy", "rerun+http://0.0.0.0:9876/proxy",
+              "rerun+http://127.0.0.1:99999/proxy", "rerun+http://0.0.0.0:9876/proxy",  # never bound
               "rerun+http://127.0.0.1:9876/other", "rerun+http://127.0.0.1:9876", "tcp://127.0.0.1:1",
               "rerun+http://127.0.0.1.evil.example:9876/proxy", "", "yes"]
 

@@ -11,8 +11,8 @@ Two modes, chosen by ``ROPE_SIM_DDS``:
   fastdds_loopback.xml``): shared memory for data between processes of this machine, UDP
   whitelisted to 127.0.0.1, discovery by unicast to 127.0.0.1. Every socket the process reads is
   then on 127.0.0.1. Under ``LOCALHOST`` rmw_fastrtps appends a UDPv4 transport of its own
-  without an interface whitelist, which no profile reaches; it opens two send sockets (one on
-  0.0.0.0, one on the machine's external address) that no thread ever reads (see
+  without an interface whitelist, which no profile reaches; it opens two send sockets (one on the
+  wildcard address, one on the machine's external address) that no thread ever reads (see
   docs/ros.md and tests/ros/test_dds_loopback.py). Settings that would widen DDS (another
   profile, built-in transports, static peers, another range) are replaced, each with a note for
   the caller to print.

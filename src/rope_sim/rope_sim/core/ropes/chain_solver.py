@@ -188,12 +188,13 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, stati
     is a system in segment space, (J; T)·W·(J; T)ᵀ + diag(α̃, l/λ), block tridiagonal in 2×2
     blocks and positive definite while every λ ≥ 0: a banded Cholesky (LAPACK ``dpbsv``'s
     algorithm, 3 sub-diagonals) on 2n unknowns: the same Newton step as the full (x, y, λ)
-    system, with fewer unknowns and a symmetric solve. A compressed segment (λ < 0) makes it indefinite: its geometric stiffness
-    is then dropped (a Gauss-Newton direction for that segment). Fixed nodes (w = 0) do not
-    move. A step that does not reduce the residual max|r| + max|g| is halved, at most 3 times;
-    then the projection stops at the best iterate so far (taking the last trial anyway once
-    stretched a 200-point chain swinging into a block at 30 Hz x 2 substeps to 2.9 times its
-    length in one frame). ``stationary`` > 0: the closest point's condition too, as a
+    system, with fewer unknowns and a symmetric solve. A compressed segment (λ < 0) makes it
+    indefinite: its geometric stiffness is then dropped (a Gauss-Newton direction for that
+    segment). Fixed nodes (w = 0) do not move. A step that does not reduce the residual max|r| +
+    max|g| is halved, at most 3 times; then the projection stops at the best iterate so far
+    (taking the last trial anyway once stretched a 200-point chain swinging into a block at 30
+    Hz x 2 substeps to 2.9 times its length in one frame). ``stationary`` > 0: the closest
+    point's condition too, as a
     displacement W·g (metres). Returns (z, active, passes + this call's passes), ``lam`` in place.
     """
     zc = np.array(z, dtype=np.complex128)  # (a copy: the caller's z is left as it was)
