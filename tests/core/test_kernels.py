@@ -51,9 +51,21 @@ def _record(monkeypatch, module, name, calls, every=11, limit=40):
 @pytest.fixture(scope="module")
 def recorded():
     """Kernel inputs from a few seconds of real scenes: {kernel name: [args, ...]}."""
-    # (compiled before the recorders replace the module globals a kernel calls: numba binds them then)
+    def scenes_run(frames_scale=1.0):
+        fine = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
+        for world in (scenes.pendulum("spring"), scenes.hanging("rigid"), scenes.peg_pendulum("straight"),
+                      scenes.peg_pendulum("spring"), fine):
+            if world.rope.kind == "straight":  # the straight rope through the kernels too
+                world.rope.ctx.options = RopeOptions(pinned_fast_path=False)
+            world.step(max(1, int(frames_scale * (240 if world.rope.kind == "straight" else 90))))
+
+    # Every kernel these scenes call is compiled before the recorders replace the module globals
+    # that kernels call (numba binds a callee when it compiles its caller; a recorder is plain
+    # Python): the warm-up covers the default step, a short run the reference path the straight
+    # rope takes here (SHAKE's kernels), which an empty cache would otherwise compile while patched.
     for kind in ("spring", "straight"):
         warm_up(kind)
+    scenes_run(0.1)
     mp = pytest.MonkeyPatch()
     calls = {name: [] for name in ("gauss_newton", "closest", "project", "damp", "restore_swing", "push_out")}
     for module, name in ((ck, "gauss_newton"), (sk, "project"), (mk, "damp"), (mk, "restore_swing")):
@@ -61,12 +73,7 @@ def recorded():
     _record(mp, sk, "closest", calls["closest"], every=1)  # (after a wrap: rare)
     _record(mp, contact, "push_out_kernel", calls["push_out"])
     try:
-        fine = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
-        for world in (scenes.pendulum("spring"), scenes.hanging("rigid"), scenes.peg_pendulum("straight"),
-                      scenes.peg_pendulum("spring"), fine):
-            if world.rope.kind == "straight":  # the straight rope through the kernels too
-                world.rope.ctx.options = RopeOptions(pinned_fast_path=False)
-            world.step(240 if world.rope.kind == "straight" else 90)
+        scenes_run()
     finally:
         mp.undo()
     # and a one-sided chain, some segments slack
