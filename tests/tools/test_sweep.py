@@ -231,17 +231,63 @@ def always_die(x):
     return x
 
 
-def test_generic_tasks_failures_and_lost_workers(tmp_path):
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_generic_tasks_failures_and_lost_workers(tmp_path, monkeypatch, method):
+    from rope_sim.sweep import pool
+
+    monkeypatch.setattr(pool, "start_method", lambda: method)
     outs = run_all(square_or_fail, range(6), workers=2, progress=False)
     assert [o.value for o in outs if o.ok] == [0, 1, 4, 16, 25]
     assert not outs[3].ok and outs[3].error == "exception: ValueError: three"
     marker = str(tmp_path / "died")
-    outs = run_all(die_once, [(x, marker) for x in range(6)], workers=2, progress=False)
-    assert all(o.ok for o in outs) and [o.value for o in outs] == [100 + x for x in range(6)]
-    assert outs[2].lost >= 1 and os.path.exists(marker)  # its worker died; it ran again
+    outs = run_all(die_once, [(x, marker) for x in range(12)], workers=2, progress=False)
+    assert all(o.ok for o in outs) and [o.value for o in outs] == [100 + x for x in range(12)]
+    assert os.path.exists(marker)  # its worker died; it ran again
+    # only the run the worker died under counts as lost, not the next one it held
+    assert [o.lost for o in outs] == [0, 0, 1] + [0] * 9
     outs = run_all(always_die, range(3), workers=2, progress=False)
     assert [o.ok for o in outs] == [True, False, True] and outs[1].lost == 3
     assert outs[1].error.startswith("worker lost")
+
+
+def test_the_pool_forks_only_a_process_without_other_threads():
+    import threading
+
+    from rope_sim.sweep import pool
+
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        assert pool.start_method() == "spawn"  # a fork would copy no other thread, but their locks
+    finally:
+        stop.set()
+        t.join()
+    if threading.active_count() == 1:
+        assert pool.start_method() == "fork"
+
+
+def _die_at_start(conn):
+    os._exit(3)
+
+
+def test_workers_that_die_before_they_start_stop_the_sweep_with_an_error(monkeypatch):
+    from rope_sim.sweep import pool
+
+    monkeypatch.setattr(pool, "_serve", _die_at_start)
+    with pytest.raises(RuntimeError, match="die before they start .*exit code 3"):
+        list(pool.run_pool(square_or_fail, range(4), 2, None, method="fork"))
+
+
+def test_dask_chunks_cover_every_run_in_order_and_shrink_to_single_runs():
+    from rope_sim.sweep.dask_backend import MAX_CHUNK, chunks
+
+    for n, threads in ((1, 1), (7, 2), (1000, 2), (333, 8)):
+        cs = chunks(n, threads)
+        assert [i for c in cs for i in c] == list(range(n))
+        assert all(1 <= len(c) <= MAX_CHUNK for c in cs)
+        assert len(cs[-1]) == 1 and [len(c) for c in cs] == sorted((len(c) for c in cs), reverse=True)
+    assert max(len(c) for c in chunks(1000, 2)) == MAX_CHUNK  # a big sweep does batch its runs
 
 
 def stuck(x):
@@ -281,6 +327,16 @@ def test_progress_bar_only_on_a_terminal(capsys, monkeypatch):
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
     list(run_tasks(square_or_fail, [1, 2], workers=1))
     assert "sweep:" in capsys.readouterr().err  # a tqdm bar
+    import threading
+
+    from rope_sim.sweep.runner import _bar
+
+    before = threading.active_count()
+    bar = _bar(3, "sweep")
+    try:
+        assert threading.active_count() == before  # no monitor thread: the pool may still fork
+    finally:
+        bar.close()
 
 
 # --- a worker killed mid-sweep, then the sweep itself killed and resumed ----------------------
@@ -293,9 +349,11 @@ def _wait_for_runs(folder: Path, n: int, proc, timeout=120.0) -> None:
 
 
 def _pool_workers(pid: int) -> list:
+    """The sweep's worker processes: its children, forked or spawned (not multiprocessing's
+    resource tracker)."""
     import psutil
 
-    return [c for c in psutil.Process(pid).children(recursive=True) if "spawn_main" in " ".join(c.cmdline())]
+    return [c for c in psutil.Process(pid).children() if "resource_tracker" not in " ".join(c.cmdline())]
 
 
 def test_killed_worker_and_killed_sweep_lose_nothing_and_resume_to_the_same_table(tmp_path):
@@ -353,6 +411,13 @@ def test_dask_on_loopback_same_table_and_a_killed_worker_is_retried(tmp_path):
         rep = execute(sw, str(out), scheduler=cluster.address, progress=False)
         assert rep.ran == len(sw.runs) and rep.workers == 2
         assert physics(out, sw.axes) == physics(ref, sw.axes)
+        # a sweep big enough to go in chunks of several runs: the same table as serial
+        big = load_spec(str(write_spec(tmp_path, "scenario: hang_still\nduration: 0.1\ngrid:\n  avatar.mass: ["
+                                       + ", ".join(f"{2 + k / 4:g}" for k in range(24)) + "]\n"
+                                       "  rope.stiffness: [1e3, 2.0e4]\n", "big.yaml")))
+        execute(big, str(tmp_path / "big_ref"), workers=1, progress=False)
+        execute(big, str(tmp_path / "big"), scheduler=cluster.address, progress=False)
+        assert physics(tmp_path / "big", big.axes) == physics(tmp_path / "big_ref", big.axes)
         # the time limit holds in Dask's worker threads too (checked at every step)
         lim = load_spec(str(write_spec(tmp_path, "scenario: demo_spring\nduration: 600\ngrid:\n  avatar.mass: [2.0]\n",
                                        "l.yaml")))

@@ -3,7 +3,9 @@
 - ``sweeps/bench_1000.yaml`` (1000 runs of 4 s of the hanging spring rope) on the local pool and on
   a Dask cluster started here on 127.0.0.1 (``sweep.cluster.LoopbackCluster``), each with N workers
   of one thread. Overhead = (sweep wall × N − Σ runs' own wall) / Σ runs' own wall: what the runner
-  adds to the runs (start-up, transport, writing the files, idle workers at the end).
+  adds to the runs (the pool's start-up, transport, writing the files, idle workers at the end).
+  The Dask cluster is started (its workers preloaded) before the sweep, as a user's cluster is
+  there before a sweep; its start-up time is reported beside the overhead, not in it.
 - The stability grid (without the long runs) and the error side of the accuracy sweep on one
   worker (in this process, as before) and on N, side by side: wall times, and whether the marks
   and errors are identical.
@@ -49,11 +51,14 @@ def overhead_rows(quick: bool, workers: int, quiet: bool) -> list[dict]:
         sweep = load_spec(_spec_path(quick, tmp))
         rep = execute(sweep, os.path.join(tmp, "local"), workers=workers, progress=not quiet)
         rows.append({"backend": "local pool", "workers": rep.workers, "runs": rep.ran, "failed": rep.failed,
-                     "wall": rep.wall, "run_wall": rep.run_wall, "overhead": overhead(rep)})
+                     "wall": rep.wall, "run_wall": rep.run_wall, "overhead": overhead(rep), "cluster_start": math.nan})
+        # (the cluster is up before the sweep, as a user's would be: its start is reported apart)
+        t0 = time.perf_counter()
         with LoopbackCluster(workers) as cluster:
+            started = time.perf_counter() - t0
             rep = execute(sweep, os.path.join(tmp, "dask"), scheduler=cluster.address, progress=not quiet)
         rows.append({"backend": "dask (loopback)", "workers": rep.workers, "runs": rep.ran, "failed": rep.failed,
-                     "wall": rep.wall, "run_wall": rep.run_wall, "overhead": overhead(rep)})
+                     "wall": rep.wall, "run_wall": rep.run_wall, "overhead": overhead(rep), "cluster_start": started})
     return rows
 
 
@@ -127,9 +132,10 @@ def checks(over, par, quick: bool) -> list[dict]:
 def markdown(over, par) -> str:
     lines = ["### Sweeps: the runner's overhead", "",
              "overhead = (sweep wall × workers − Σ runs' own wall) / Σ runs' own wall", ""]
-    lines.append(R.md_table(over, ["backend", "workers", "runs", "failed", "wall", "run_wall", "overhead"],
+    lines.append(R.md_table(over, ["backend", "workers", "runs", "failed", "wall", "run_wall", "overhead",
+                                   "cluster_start"],
                             ["backend", "workers", "runs", "failed", "sweep wall (s)", "Σ runs' wall (s)",
-                             "overhead"]))
+                             "overhead", "cluster start before the sweep (s)"]))
     lines += ["", "### Sweeps: benchmark grids on one worker and on several, side by side", ""]
     lines.append(R.md_table(par, ["part", "runs", "workers", "serial_wall", "parallel_wall", "ratio", "identical"],
                             ["part", "runs", "workers", "serial wall (s)", "parallel wall (s)", "ratio",

@@ -71,7 +71,7 @@ class LoopbackCluster:
     def add_worker(self, log: str) -> subprocess.Popen:
         w = self._spawn(["distributed.cli.dask_worker", self.address, "--host", LOOPBACK, "--nthreads", "1",
                          "--nworkers", "1", "--nanny", "--dashboard-address", f"{LOOPBACK}:0",
-                         "--death-timeout", "60", "--no-dashboard"], log)
+                         "--death-timeout", "60", "--no-dashboard", "--preload", "rope_sim.sweep.dask_worker"], log)
         self.workers.append(w)
         return w
 

@@ -1,12 +1,16 @@
 """The Dask distributed backend of the sweep runner (``--scheduler tcp://host:port``).
 
-Each run is one Dask task calling ``runner.call``, so the run's own failure comes back as a
-failed Outcome. A worker that dies is Dask's business: its scheduler gives the task to another
-worker (up to ``distributed.scheduler.allowed-failures`` times, 3 by default), and only then
-does the run come back as "worker lost". The scheduler and the workers need rope_sim importable
-(the same version; the scheduler unpickles the tasks too),
-and should be started with ``--nthreads 1`` (one compute thread per worker; Dask's nanny
-already sets OMP/MKL/OPENBLAS_NUM_THREADS=1 in the processes it starts).
+Runs go to Dask in chunks of a few (``chunks``): each Dask task costs a few milliseconds of
+scheduling and transport on top of the runs it carries, as much as a short run itself. A chunk
+calls ``runner.call`` for each of its runs, so a run's own failure comes back as that run's
+failed Outcome and the rest of the chunk goes on. A worker that dies is Dask's business: its
+scheduler gives the chunk to another worker (up to ``distributed.scheduler.allowed-failures``
+times, 3 by default), and only then do its runs come back as "worker lost"; runs the dead worker
+had finished inside the chunk were never delivered, and run again. The scheduler and the workers
+need rope_sim importable (the same version; the scheduler unpickles the tasks too), and should be
+started with ``--nthreads 1`` (one compute thread per worker; Dask's nanny already sets
+OMP/MKL/OPENBLAS_NUM_THREADS=1 in the processes it starts) and ``--preload
+rope_sim.sweep.dask_worker`` (the imports at the worker's start, not in its first task).
 """
 from __future__ import annotations
 
@@ -14,6 +18,24 @@ import uuid
 from typing import Callable, Iterator, Sequence
 
 from .runner import Outcome, call
+
+MAX_CHUNK = 8  # runs per Dask task at most: a lost worker redoes at most this many
+SHARE = 4  # a chunk is at most 1/SHARE of what is left per worker thread
+
+
+def chunks(n_items: int, threads: int) -> list[range]:
+    """Consecutive chunks that shrink towards the end (guided scheduling): big while many runs
+    are left, single runs at the end, so the workers finish together."""
+    out, start = [], 0
+    while start < n_items:
+        size = max(1, min(MAX_CHUNK, (n_items - start) // (SHARE * max(1, threads))))
+        out.append(range(start, min(start + size, n_items)))
+        start += size
+    return out
+
+
+def call_chunk(fn: Callable, items: Sequence, time_limit) -> list[Outcome]:
+    return [call(fn, item, time_limit) for item in items]
 
 
 def run_dask(fn: Callable, items: Sequence, address: str, time_limit) -> Iterator[tuple[int, Outcome]]:
@@ -28,19 +50,20 @@ def run_dask(fn: Callable, items: Sequence, address: str, time_limit) -> Iterato
     tag = uuid.uuid4().hex[:8]
     with Client(address, timeout="30s", set_as_default=False) as client:
         futures = {}
-        for i, item in enumerate(items):
-            fut = client.submit(call, fn, item, time_limit, key=f"rope-sim-run-{tag}-{i}", pure=False)
-            futures[fut] = i
+        for index in chunks(len(items), sum(client.nthreads().values())):
+            fut = client.submit(call_chunk, fn, [items[i] for i in index], time_limit,
+                                key=f"rope-sim-runs-{tag}-{index.start}", pure=False)
+            futures[fut] = index
         for fut in as_completed(list(futures), loop=client.loop):
-            i = futures[fut]
+            index = futures[fut]
             try:
-                out = fut.result()
+                outs = fut.result()
             except KilledWorker as e:
-                out = Outcome(False, None, f"worker lost: {e}")
+                outs = [Outcome(False, None, f"worker lost: {e}")] * len(index)
             except FutureCancelledError as e:
-                out = Outcome(False, None, f"worker lost: cancelled ({e})")
+                outs = [Outcome(False, None, f"worker lost: cancelled ({e})")] * len(index)
             fut.release()
-            yield i, out
+            yield from zip(index, outs)
 
 
 def cluster_threads(address: str) -> int:

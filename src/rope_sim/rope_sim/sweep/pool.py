@@ -1,18 +1,26 @@
-"""The local backend: worker processes (multiprocessing, spawn), one run at a time each.
+"""The local backend: worker processes (multiprocessing), each with its own pipe.
 
 Each worker has a pipe of its own rather than sharing one task queue: a worker killed while
 holding a shared queue's lock can hang the whole pool (what concurrent.futures'
-ProcessPoolExecutor did here on Python 3.11 when a test killed a worker mid-sweep), and with
-one run per worker the parent knows exactly which run a dead worker was running. That run is
-given to a new worker; it is recorded as "worker lost" only after its worker died MAX_LOST
-times under it. A run past its time limit is stopped by its worker's timer signal, and killed
-by the parent if it does not stop (a run stuck inside compiled code).
+ProcessPoolExecutor did here on Python 3.11 when a test killed a worker mid-sweep), and the
+parent knows exactly which run a dead worker was running. Each worker holds its current run and
+the next one (PREFETCH) while the queue is longer than the pool, so it does not wait for the
+parent between runs. A dead worker's current
+run is given to a new worker, and recorded as "worker lost" only after its worker died MAX_LOST
+times under it; the run it held next had not started and simply goes back to the queue. A run past
+its time limit is stopped by its worker's timer signal, and killed by the parent if it does not
+stop (a run stuck inside compiled code).
+
+Workers are forked from this process when it has no other thread (they start in milliseconds
+with everything this process imported) and spawned otherwise: a fork copies only the forking
+thread, so a lock another thread held would stay locked in the child for ever.
 """
 from __future__ import annotations
 
 import collections
 import multiprocessing as mp
 import os
+import threading
 import time
 from multiprocessing.connection import wait
 from typing import Callable, Iterator, Sequence
@@ -21,6 +29,14 @@ from .runner import THREAD_VARS, Outcome, call
 
 MAX_LOST = 3  # as Dask's default allowed-failures
 KILL_GRACE = 10.0  # s past the time limit before the parent kills a run that did not stop itself
+PREFETCH = 2  # runs a worker holds: the one it runs and the next
+MAX_START_FAILURES = 3  # workers in a row that die before they are ready: the pool cannot start
+
+
+def start_method() -> str:
+    if "fork" in mp.get_all_start_methods() and threading.active_count() == 1:
+        return "fork"
+    return "spawn"
 
 
 def _serve(conn) -> None:
@@ -46,7 +62,7 @@ def _serve(conn) -> None:
 class _Worker:
     def __init__(self, ctx):
         saved = {v: os.environ.get(v) for v in THREAD_VARS}
-        os.environ.update({v: "1" for v in THREAD_VARS})  # inherited before the child imports numpy
+        os.environ.update({v: "1" for v in THREAD_VARS})  # inherited before a spawned child imports numpy
         try:
             self.conn, child = ctx.Pipe(duplex=True)
             self.proc = ctx.Process(target=_serve, args=(child,), daemon=True, name="rope_sim-sweep-worker")
@@ -58,8 +74,8 @@ class _Worker:
                     os.environ.pop(v, None)
                 else:
                     os.environ[v] = old
-        self.task: int | None = None
-        self.started = 0.0
+        self.held: collections.deque[int] = collections.deque()  # the run it is on first
+        self.started = 0.0  # when its current run started (as near as the parent can tell)
         self.ready = False
 
     def give(self, i: int, fn, item, limit) -> bool:
@@ -67,8 +83,15 @@ class _Worker:
             self.conn.send((i, fn, item, limit))
         except (BrokenPipeError, OSError):
             return False
-        self.task, self.started = i, time.monotonic()
+        if not self.held:
+            self.started = time.monotonic()
+        self.held.append(i)
         return True
+
+    def finished(self, i: int) -> None:
+        assert self.held and self.held[0] == i, "a worker answers its runs in order"
+        self.held.popleft()
+        self.started = time.monotonic()  # it goes straight on to the next run it holds
 
     def stop(self) -> None:
         try:
@@ -83,17 +106,19 @@ class _Worker:
         self.conn.close()
 
 
-def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | None) -> Iterator[tuple[int, Outcome]]:
+def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | None,
+             method: str | None = None) -> Iterator[tuple[int, Outcome]]:
     if not items:
         return
-    ctx = mp.get_context("spawn")  # no inherited threads or locks from the caller
+    ctx = mp.get_context(method or start_method())
     todo = collections.deque(range(len(items)))
     lost = [0] * len(items)
+    start_failures = 0
     pool = [_Worker(ctx) for _ in range(max(1, min(workers, len(items))))]
     try:
-        while todo or any(w.task is not None for w in pool):
+        while todo or any(w.held for w in pool):
             _assign(pool, todo, fn, items, time_limit)
-            listen = [w.conn for w in pool if w.task is not None or not w.ready]
+            listen = [w.conn for w in pool if w.held or not w.ready]
             ready = set(wait(listen + [w.proc.sentinel for w in pool], timeout=1.0))
             done = []
             for k, w in enumerate(pool):
@@ -104,21 +129,26 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
                         ready.add(w.proc.sentinel)
                     else:
                         if msg == "ready":
-                            w.ready = True
+                            w.ready, start_failures = True, 0
                         else:
                             i, out = msg
-                            w.task = None
+                            w.finished(i)
                             out.lost = lost[i]
                             done.append((i, out))
                         continue
-                stuck = (time_limit and w.task is not None
-                         and time.monotonic() - w.started > time_limit + KILL_GRACE)
+                stuck = (time_limit and w.held and time.monotonic() - w.started > time_limit + KILL_GRACE)
                 if w.proc.sentinel in ready or stuck:
-                    i = w.task
                     w.kill()
+                    if not w.ready:
+                        start_failures += 1
+                        if start_failures >= MAX_START_FAILURES:
+                            raise RuntimeError(f"the sweep's worker processes die before they start "
+                                               f"({start_failures} in a row, exit code {w.proc.exitcode})")
                     pool[k] = _Worker(ctx)
-                    if i is None:
+                    if not w.held:
                         continue
+                    i = w.held.popleft()
+                    todo.extendleft(reversed(w.held))  # not started: back to the queue, in order
                     if stuck:
                         done.append((i, Outcome(False, None, f"time limit: killed after {time_limit:g} s + "
                                                              f"{KILL_GRACE:g} s", wall=time.monotonic() - w.started)))
@@ -129,7 +159,7 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
                                                              "times while running this run", lost=lost[i])))
                     else:
                         todo.appendleft(i)
-            # the idle workers get their next run before the caller handles (writes) the results
+            # the workers get their next runs before the caller handles (writes) the results
             _assign(pool, todo, fn, items, time_limit)
             yield from done
     finally:
@@ -141,11 +171,16 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
 
 
 def _assign(pool, todo, fn, items, time_limit) -> None:
-    for w in pool:
-        if w.ready and w.task is None and todo:
-            i = todo.popleft()
-            if not w.give(i, fn, items[i], time_limit):
-                todo.appendleft(i)  # its death is seen by the caller's loop
+    """Every ready worker its current run first, then its next one; no next runs once the queue
+    is down to a run per worker, so that none is left waiting behind another at the end."""
+    for depth in range(1, PREFETCH + 1):
+        for w in pool:
+            if not todo or (depth > 1 and len(todo) <= len(pool)):
+                return
+            if w.ready and len(w.held) < depth:
+                i = todo.popleft()
+                if not w.give(i, fn, items[i], time_limit):
+                    todo.appendleft(i)  # its death is seen by the caller's loop
 
 
 def _poll(w: _Worker) -> bool:

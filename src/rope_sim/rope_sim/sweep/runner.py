@@ -143,4 +143,7 @@ def run_all(fn: Callable, items: Sequence, *, longest_first: Callable | None = N
 def _bar(total: int, desc: str):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, leave=False, dynamic_ncols=True)
+    class Bar(tqdm):
+        monitor_interval = 0  # no monitor thread: the local pool forks its workers only without one
+
+    return Bar(total=total, desc=desc, leave=False, dynamic_ncols=True)
