@@ -5,7 +5,9 @@ holding a shared queue's lock can hang the whole pool (what concurrent.futures'
 ProcessPoolExecutor did here on Python 3.11 when a test killed a worker mid-sweep), and the
 parent knows exactly which run a dead worker was running. Each worker holds its current run and
 the next one (PREFETCH) while the queue is longer than the pool, so it does not wait for the
-parent between runs. A dead worker's current
+parent between runs; a next run is sent ahead only if its message fits the pipe's buffer, as the
+parent must never block sending to a busy worker (that worker may itself be blocked sending a
+big result to the parent: both would wait for ever). A dead worker's current
 run is given to a new worker, and recorded as "worker lost" only after its worker died MAX_LOST
 times under it; the run it held next had not started and simply goes back to the queue. A run past
 its time limit is stopped by its worker's timer signal, and killed by the parent if it does not
@@ -23,6 +25,7 @@ import os
 import threading
 import time
 from multiprocessing.connection import wait
+from multiprocessing.reduction import ForkingPickler
 from typing import Callable, Iterator, Sequence
 
 from .runner import THREAD_VARS, Outcome, call
@@ -30,6 +33,7 @@ from .runner import THREAD_VARS, Outcome, call
 MAX_LOST = 3  # as Dask's default allowed-failures
 KILL_GRACE = 10.0  # s past the time limit before the parent kills a run that did not stop itself
 PREFETCH = 2  # runs a worker holds: the one it runs and the next
+AHEAD_BYTES = 64 * 1024  # a next run's message at most (a Unix socket's send buffer is ~200 kB by default)
 MAX_START_FAILURES = 3  # workers in a row that die before they are ready: the pool cannot start
 
 
@@ -78,9 +82,9 @@ class _Worker:
         self.started = 0.0  # when its current run started (as near as the parent can tell)
         self.ready = False
 
-    def give(self, i: int, fn, item, limit) -> bool:
+    def give(self, i: int, message: bytes) -> bool:
         try:
-            self.conn.send((i, fn, item, limit))
+            self.conn.send_bytes(message)  # what conn.send would send: the worker's recv unpickles it
         except (BrokenPipeError, OSError):
             return False
         if not self.held:
@@ -172,14 +176,19 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
 
 def _assign(pool, todo, fn, items, time_limit) -> None:
     """Every ready worker its current run first, then its next one; no next runs once the queue
-    is down to a run per worker, so that none is left waiting behind another at the end."""
+    is down to a run per worker, so that none is left waiting behind another at the end, nor
+    runs too big to go ahead (the module's docstring)."""
     for depth in range(1, PREFETCH + 1):
         for w in pool:
             if not todo or (depth > 1 and len(todo) <= len(pool)):
                 return
             if w.ready and len(w.held) < depth:
-                i = todo.popleft()
-                if not w.give(i, fn, items[i], time_limit):
+                i = todo[0]
+                message = bytes(ForkingPickler.dumps((i, fn, items[i], time_limit)))
+                if w.held and len(message) > AHEAD_BYTES:
+                    return  # the queue's head waits for a worker to be free
+                todo.popleft()
+                if not w.give(i, message):
                     todo.appendleft(i)  # its death is seen by the caller's loop
 
 
