@@ -71,3 +71,33 @@ def test_a_stuck_run_is_killed_and_the_run_held_behind_it_runs_once(monkeypatch)
     assert outs[1].error.startswith("time limit: killed") and not outs[1].ok
     assert all(outs[i].ok and outs[i].value == i for i in (0, 2, 3, 4, 5))
     assert all(o.lost == 0 for o in outs.values())  # a killed run is not a lost worker
+
+
+# --- Dask: a chunk Dask gives up on ----------------------------------------------------------
+def die_once_anywhere(arg):
+    """Kills its own worker process the first time it sees ``marker`` (a file, so any process)."""
+    x, marker = arg
+    if x == 2 and not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    return x + 100
+
+
+def test_dask_a_chunk_killed_with_its_worker_is_sent_again_run_by_run(tmp_path, monkeypatch):
+    from rope_sim.sweep.cluster import LoopbackCluster
+    from rope_sim.sweep.dask_backend import chunks, run_dask
+
+    assert len(chunks(16, 1)[0]) > 1  # run 2 shares its chunk with others
+    # Dask gives up on a task the first time its worker dies under it (the default is the
+    # fourth): the runs that shared the killer's chunk must still run, not come back as lost
+    monkeypatch.setenv("DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES", "0")
+    here = os.path.dirname(os.path.abspath(__file__))  # the workers import this module for the task
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([here, os.environ.get("PYTHONPATH", "")]))
+    assert die_once_anywhere.__module__ == "test_sweep_pool"
+    marker = str(tmp_path / "died")
+    with LoopbackCluster(1) as cluster:
+        got = list(run_dask(die_once_anywhere, [(x, marker) for x in range(16)], cluster.address, None))
+    assert os.path.exists(marker)  # the worker did die under run 2
+    assert sorted(i for i, _ in got) == list(range(16))  # each run once
+    assert all(o.ok for _, o in got), [(i, o.error) for i, o in got if not o.ok]
+    assert [o.value for _, o in sorted(got, key=lambda g: g[0])] == [100 + x for x in range(16)]

@@ -5,8 +5,9 @@ scheduling and transport on top of the runs it carries, as much as a short run i
 calls ``runner.call`` for each of its runs, so a run's own failure comes back as that run's
 failed Outcome and the rest of the chunk goes on. A worker that dies is Dask's business: its
 scheduler gives the chunk to another worker (up to ``distributed.scheduler.allowed-failures``
-times, 3 by default), and only then do its runs come back as "worker lost"; runs the dead worker
-had finished inside the chunk were never delivered, and run again. The scheduler and the workers
+times, 3 by default); a chunk Dask gives up on is sent again run by run, so that only a run that
+kills its workers comes back as "worker lost", not the runs that shared its chunk. Runs the dead
+worker had finished inside the chunk were never delivered, and run again. The scheduler and the workers
 need rope_sim importable (the same version; the scheduler unpickles the tasks too), and should be
 started with ``--nthreads 1`` (one compute thread per worker; Dask's nanny already sets
 OMP/MKL/OPENBLAS_NUM_THREADS=1 in the processes it starts) and ``--preload
@@ -50,18 +51,28 @@ def run_dask(fn: Callable, items: Sequence, address: str, time_limit) -> Iterato
     tag = uuid.uuid4().hex[:8]
     with Client(address, timeout="30s", set_as_default=False) as client:
         futures = {}
-        for index in chunks(len(items), sum(client.nthreads().values())):
-            fut = client.submit(call_chunk, fn, [items[i] for i in index], time_limit,
-                                key=f"rope-sim-runs-{tag}-{index.start}", pure=False)
+
+        def submit(index: range, key: str):
+            fut = client.submit(call_chunk, fn, [items[i] for i in index], time_limit, key=key, pure=False)
             futures[fut] = index
-        for fut in as_completed(list(futures), loop=client.loop):
-            index = futures[fut]
+            return fut
+
+        for index in chunks(len(items), sum(client.nthreads().values())):
+            submit(index, f"rope-sim-runs-{tag}-{index.start}")
+        done = as_completed(list(futures), loop=client.loop)
+        for fut in done:
+            index = futures.pop(fut)
             try:
                 outs = fut.result()
             except KilledWorker as e:
-                outs = [Outcome(False, None, f"worker lost: {e}")] * len(index)
+                if len(index) > 1:  # each run alone: only a run that kills its workers is lost
+                    for i in index:
+                        done.add(submit(range(i, i + 1), f"rope-sim-run-{tag}-{i}-alone"))
+                    fut.release()
+                    continue
+                outs = [Outcome(False, None, f"worker lost: {e}")]
             except FutureCancelledError as e:
-                outs = [Outcome(False, None, f"worker lost: cancelled ({e})")] * len(index)
+                outs = [Outcome(False, None, f"worker lost: cancelled ({e})") for _ in index]
             fut.release()
             yield from zip(index, outs)
 
