@@ -73,6 +73,44 @@ def test_a_stuck_run_is_killed_and_the_run_held_behind_it_runs_once(monkeypatch)
     assert all(o.lost == 0 for o in outs.values())  # a killed run is not a lost worker
 
 
+def die_once_at_1(arg):
+    x, marker = arg
+    if x == 1 and not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    return x + 100
+
+
+def test_the_run_held_behind_a_dying_one_goes_back_to_the_queue_and_runs_once(tmp_path):
+    # one worker: it holds runs 0 and 1, then 1 and 2; it dies under 1
+    items = [(x, str(tmp_path / "died")) for x in range(6)]
+    got = list(pool.run_pool(die_once_at_1, items, 1, None, method="fork"))
+    assert sorted(i for i, _ in got) == list(range(6))  # each run yielded once
+    outs = dict(got)
+    assert all(outs[i].ok and outs[i].value == 100 + i for i in range(6))
+    assert [outs[i].lost for i in range(6)] == [0, 1, 0, 0, 0, 0]  # run 2 had not started
+
+
+def _ready_then_die_once(conn, marker):
+    if not os.path.exists(marker):
+        open(marker, "w").close()
+        conn.send("ready")
+        os._exit(4)
+    _serve(conn)
+
+
+_serve = pool._serve
+
+
+def test_a_worker_that_dies_right_after_it_is_ready_is_replaced(tmp_path, monkeypatch):
+    marker = str(tmp_path / "died")
+    monkeypatch.setattr(pool, "_serve", lambda conn: _ready_then_die_once(conn, marker))
+    got = list(pool.run_pool(abs, [-x for x in range(5)], 1, None, method="fork"))
+    assert os.path.exists(marker)
+    assert sorted(i for i, _ in got) == list(range(5))
+    assert all(o.ok and o.value == i for i, o in got)
+
+
 # --- Dask: a chunk Dask gives up on ----------------------------------------------------------
 def die_once_anywhere(arg):
     """Kills its own worker process the first time it sees ``marker`` (a file, so any process)."""
