@@ -139,3 +139,30 @@ def test_dask_a_chunk_killed_with_its_worker_is_sent_again_run_by_run(tmp_path, 
     assert sorted(i for i, _ in got) == list(range(16))  # each run once
     assert all(o.ok for _, o in got), [(i, o.error) for i, o in got if not o.ok]
     assert [o.value for _, o in sorted(got, key=lambda g: g[0])] == [100 + x for x in range(16)]
+
+
+def spin_or_fail(x):
+    """x < 0: fails; x == 0: loops (checking its deadline, as the scenario runner does); else x."""
+    from rope_sim.sweep.runner import check_deadline
+
+    if x < 0:
+        raise ValueError("negative")
+    while x == 0:
+        check_deadline()
+        time.sleep(0.005)
+    return x
+
+
+def test_dask_a_chunk_keeps_each_runs_own_failure_and_time_limit():
+    # in a thread, as in a Dask worker (no timer signal there): each run gets its own deadline
+    import threading
+
+    from rope_sim.sweep.dask_backend import call_chunk
+
+    got = []
+    t = threading.Thread(target=lambda: got.extend(call_chunk(spin_or_fail, [0, 1, -1, 0, 2], 0.1)))
+    t.start()
+    t.join(60)
+    assert [o.ok for o in got] == [False, True, False, False, True]
+    assert got[0].error.startswith("time limit") and got[3].error.startswith("time limit")
+    assert got[2].error == "exception: ValueError: negative" and [got[1].value, got[4].value] == [1, 2]
