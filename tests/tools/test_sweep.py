@@ -380,8 +380,13 @@ def test_killed_worker_and_killed_sweep_lose_nothing_and_resume_to_the_same_tabl
     workers = _pool_workers(proc.pid)
     proc.kill()
     proc.wait()
-    for w in workers:  # orphans of the killed sweep
-        w.kill()
+    import psutil
+
+    for w in workers:  # orphans of the killed sweep (they end by themselves once their runs are done)
+        try:
+            w.kill()
+        except psutil.NoSuchProcess:
+            pass
     n_done = len(list((out2 / "runs").glob("*.json")))
     assert 3 <= n_done < len(sw.runs)
     rep = execute(sw, str(out2), workers=2, progress=False)

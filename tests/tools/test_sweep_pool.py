@@ -111,6 +111,38 @@ def test_a_worker_that_dies_right_after_it_is_ready_is_replaced(tmp_path, monkey
     assert all(o.ok and o.value == i for i, o in got)
 
 
+ORPHANS = """
+import time
+from rope_sim.sweep.pool import run_pool
+for i, o in run_pool(time.sleep, [0.05] * 10000, 2, None, method={method!r}):
+    print(i, flush=True)
+"""
+
+
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_workers_end_when_the_sweeps_process_is_killed(method):
+    import psutil
+
+    proc = subprocess.Popen([PY, "-c", ORPHANS.format(method=method)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        for _ in range(20):  # the workers are up and running
+            proc.stdout.readline()
+        workers = [c for c in psutil.Process(proc.pid).children() if "resource_tracker" not in " ".join(c.cmdline())]
+        assert len(workers) == 2
+        proc.kill()
+        proc.wait()
+        # each finishes the runs it holds, then sees the end of its pipe (a bound on the wait, not a speed check)
+        gone, alive = psutil.wait_procs(workers, timeout=30)
+        assert alive == [], "orphaned workers wait for ever for a sweep that is gone"
+        assert b"Traceback" not in proc.stderr.read()  # nor do they print one on the way out
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
 # --- Dask: a chunk Dask gives up on ----------------------------------------------------------
 def die_once_anywhere(arg):
     """Kills its own worker process the first time it sees ``marker`` (a file, so any process)."""

@@ -43,6 +43,14 @@ def start_method() -> str:
     return "spawn"
 
 
+def _start(conn, inherited) -> None:
+    # a forked worker holds copies of this process's ends of the pipes (its own and the other
+    # workers'): with them open it would never see this process die (no EOF), and wait for ever
+    for c in inherited:
+        c.close()
+    _serve(conn)
+
+
 def _serve(conn) -> None:
     for var in THREAD_VARS:
         os.environ[var] = "1"
@@ -58,18 +66,22 @@ def _serve(conn) -> None:
         out = call(fn, item, limit)
         try:
             conn.send((i, out))
+        except OSError:  # the sweep's process is gone
+            return
         except Exception as e:  # noqa: BLE001 - an unpicklable result is the run's failure
             conn.send((i, Outcome(False, None, f"exception: the result cannot be sent back: {e}", wall=out.wall,
                                   host=out.host)))
 
 
 class _Worker:
-    def __init__(self, ctx):
+    def __init__(self, ctx, others: Sequence["_Worker"] = ()):
         saved = {v: os.environ.get(v) for v in THREAD_VARS}
         os.environ.update({v: "1" for v in THREAD_VARS})  # inherited before a spawned child imports numpy
         try:
             self.conn, child = ctx.Pipe(duplex=True)
-            self.proc = ctx.Process(target=_serve, args=(child,), daemon=True, name="rope_sim-sweep-worker")
+            inherited = [self.conn, *(w.conn for w in others)] if ctx.get_start_method() == "fork" else []
+            self.proc = ctx.Process(target=_start, args=(child, inherited), daemon=True,
+                                    name="rope_sim-sweep-worker")
             self.proc.start()
             child.close()
         finally:
@@ -118,7 +130,9 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
     todo = collections.deque(range(len(items)))
     lost = [0] * len(items)
     start_failures = 0
-    pool = [_Worker(ctx) for _ in range(max(1, min(workers, len(items))))]
+    pool: list[_Worker] = []
+    for _ in range(max(1, min(workers, len(items)))):
+        pool.append(_Worker(ctx, pool))
     try:
         while todo or any(w.held for w in pool):
             _assign(pool, todo, fn, items, time_limit)
@@ -148,7 +162,7 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
                         if start_failures >= MAX_START_FAILURES:
                             raise RuntimeError(f"the sweep's worker processes die before they start "
                                                f"({start_failures} in a row, exit code {w.proc.exitcode})")
-                    pool[k] = _Worker(ctx)
+                    pool[k] = _Worker(ctx, pool)
                     if not w.held:
                         continue
                     i = w.held.popleft()
