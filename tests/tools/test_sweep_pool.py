@@ -143,6 +143,23 @@ def test_workers_end_when_the_sweeps_process_is_killed(method):
             pass
 
 
+def blas_threads(_=None):
+    """OpenBLAS's thread count in this process (numpy's)."""
+    import numpy  # noqa: F401 - loads OpenBLAS
+
+    counts = [pool.openblas_call(lib, "get_num_threads")() for lib in pool.loaded_openblas()]
+    return counts[0] if counts else None
+
+
+def test_a_forked_worker_runs_one_blas_thread():
+    # numpy is loaded before the fork, so OPENBLAS_NUM_THREADS set in the worker comes too late
+    before = blas_threads()
+    assert before is not None  # the pinned numpy's bundled OpenBLAS
+    got = dict(pool.run_pool(blas_threads, range(4), 2, None, method="fork"))
+    assert [got[i].value for i in range(4)] == [1] * 4
+    assert blas_threads() == before  # the sweep's own process is left as it was
+
+
 # --- Dask: a chunk Dask gives up on ----------------------------------------------------------
 def die_once_anywhere(arg):
     """Kills its own worker process the first time it sees ``marker`` (a file, so any process)."""

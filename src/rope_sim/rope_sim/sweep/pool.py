@@ -15,7 +15,8 @@ stop (a run stuck inside compiled code).
 
 Workers are forked from this process when it has no other thread (they start in milliseconds
 with everything this process imported) and spawned otherwise: a fork copies only the forking
-thread, so a lock another thread held would stay locked in the child for ever.
+thread, so a lock another thread held would stay locked in the child for ever. A forked worker
+inherits numpy's OpenBLAS with the parent's thread count, so it sets it to one itself.
 """
 from __future__ import annotations
 
@@ -54,6 +55,7 @@ def _start(conn, inherited) -> None:
 def _serve(conn) -> None:
     for var in THREAD_VARS:
         os.environ[var] = "1"
+    one_blas_thread()  # a forked worker's numpy was loaded by the parent: the variables came too late
     conn.send("ready")  # the time limit counts from here, not from the process start
     while True:
         try:
@@ -204,6 +206,46 @@ def _assign(pool, todo, fn, items, time_limit) -> None:
                 todo.popleft()
                 if not w.give(i, message):
                     todo.appendleft(i)  # its death is seen by the caller's loop
+
+
+def loaded_openblas() -> list:
+    """The OpenBLAS libraries loaded in this process (numpy's wheels bundle one), as ctypes
+    handles; none where /proc/self/maps does not exist."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as f:
+            paths = sorted({parts[5].strip() for line in f
+                            if len(parts := line.split(None, 5)) == 6 and "openblas" in parts[5].lower()})
+    except OSError:
+        return []
+    libs = []
+    for path in paths:
+        try:
+            libs.append(ctypes.CDLL(path))
+        except OSError:
+            pass
+    return libs
+
+
+OPENBLAS_PREFIXES = ("scipy_openblas", "openblas")  # numpy's bundled build, a system one
+OPENBLAS_SUFFIXES = ("64_", "")  # 64-bit-integer builds, the others
+
+
+def openblas_call(lib, what: str):
+    """``lib``'s ``<prefix>_<what><suffix>`` function, or None."""
+    for prefix in OPENBLAS_PREFIXES:
+        for suffix in OPENBLAS_SUFFIXES:
+            f = getattr(lib, f"{prefix}_{what}{suffix}", None)
+            if f is not None:
+                return f
+    return None
+
+
+def one_blas_thread() -> None:
+    for lib in loaded_openblas():
+        if (f := openblas_call(lib, "set_num_threads")) is not None:
+            f(1)
 
 
 def _poll(w: _Worker) -> bool:
