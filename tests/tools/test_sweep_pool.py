@@ -160,6 +160,19 @@ def test_a_forked_worker_runs_one_blas_thread():
     assert blas_threads() == before  # the sweep's own process is left as it was
 
 
+def unsendable_at_1(x):
+    return (lambda: x) if x == 1 else x
+
+
+def test_a_result_that_cannot_be_sent_back_fails_alone_and_in_order():
+    # one worker holding the next run ahead: the failed answer keeps the runs' order
+    got = list(pool.run_pool(unsendable_at_1, range(5), 1, None, method="fork"))
+    assert [i for i, _ in got] == list(range(5))
+    outs = dict(got)
+    assert not outs[1].ok and outs[1].error.startswith("exception: the result cannot be sent back")
+    assert all(outs[i].ok and outs[i].value == i for i in (0, 2, 3, 4))
+
+
 # --- Dask: a chunk Dask gives up on ----------------------------------------------------------
 def die_once_anywhere(arg):
     """Kills its own worker process the first time it sees ``marker`` (a file, so any process)."""
