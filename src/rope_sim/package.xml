@@ -44,7 +44,7 @@
        pip install pytiled-parser==2.2.9 attrs==26.1.0 typing-extensions==4.16.0 -->
   <!-- Optional, only for sweeps on a Dask cluster (rope_sim.sweep with a scheduler address):
        pip install dask==2026.8.0 distributed==2026.8.0 (the pins of requirements.txt); the local
-       process pool needs nothing beyond the standard library. -->
+       process pool needs threadpoolctl and tqdm (pure Python): pip install threadpoolctl==3.8.0 tqdm==4.70.1. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -263,8 +263,22 @@ def test_the_pool_forks_only_a_process_without_other_threads():
     finally:
         stop.set()
         t.join()
-    if threading.active_count() == 1:
+    if threading.active_count() == 1 and not any(m in sys.modules for m in pool.NATIVE_THREADS):
         assert pool.start_method() == "fork"
+
+
+def test_the_pool_spawns_once_a_library_with_native_threads_is_loaded(monkeypatch):
+    import threading
+    import types
+
+    from rope_sim.sweep import pool
+
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
+    for name in pool.NATIVE_THREADS:
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    assert pool.start_method() == "fork"
+    monkeypatch.setitem(sys.modules, "rerun", types.ModuleType("rerun"))  # rerun's threads are native
+    assert pool.start_method() == "spawn"
 
 
 def _die_at_start(conn):

@@ -147,7 +147,9 @@ def blas_threads(_=None):
     """OpenBLAS's thread count in this process (numpy's)."""
     import numpy  # noqa: F401 - loads OpenBLAS
 
-    counts = [pool.openblas_call(lib, "get_num_threads")() for lib in pool.loaded_openblas()]
+    from threadpoolctl import threadpool_info
+
+    counts = [i["num_threads"] for i in threadpool_info() if i["internal_api"] == "openblas"]
     return counts[0] if counts else None
 
 

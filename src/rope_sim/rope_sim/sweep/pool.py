@@ -13,8 +13,9 @@ times under it; the run it held next had not started and simply goes back to the
 its time limit is stopped by its worker's timer signal, and killed by the parent if it does not
 stop (a run stuck inside compiled code).
 
-Workers are forked from this process when it has no other thread (they start in milliseconds
-with everything this process imported) and spawned otherwise: a fork copies only the forking
+Workers are forked from this process when it has no other thread and has not loaded a library
+that starts native threads (rerun, rclpy): they start in milliseconds with everything this
+process imported. Otherwise they are spawned: a fork copies only the forking
 thread, so a lock another thread held would stay locked in the child for ever. A forked worker
 inherits numpy's OpenBLAS with the parent's thread count, so it sets it to one itself.
 """
@@ -23,6 +24,7 @@ from __future__ import annotations
 import collections
 import multiprocessing as mp
 import os
+import sys
 import threading
 import time
 from multiprocessing.connection import wait
@@ -38,8 +40,13 @@ AHEAD_BYTES = 64 * 1024  # a next run's message at most (a Unix socket's send bu
 MAX_START_FAILURES = 3  # workers in a row that die before they are ready: the pool cannot start
 
 
+# libraries that run threads of their own, which threading.active_count() does not see
+NATIVE_THREADS = ("rerun", "rclpy")
+
+
 def start_method() -> str:
-    if "fork" in mp.get_all_start_methods() and threading.active_count() == 1:
+    if ("fork" in mp.get_all_start_methods() and threading.active_count() == 1
+            and not any(m in sys.modules for m in NATIVE_THREADS)):
         return "fork"
     return "spawn"
 
@@ -208,44 +215,11 @@ def _assign(pool, todo, fn, items, time_limit) -> None:
                     todo.appendleft(i)  # its death is seen by the caller's loop
 
 
-def loaded_openblas() -> list:
-    """The OpenBLAS libraries loaded in this process (numpy's wheels bundle one), as ctypes
-    handles; none where /proc/self/maps does not exist."""
-    import ctypes
-
-    try:
-        with open("/proc/self/maps") as f:
-            paths = sorted({parts[5].strip() for line in f
-                            if len(parts := line.split(None, 5)) == 6 and "openblas" in parts[5].lower()})
-    except OSError:
-        return []
-    libs = []
-    for path in paths:
-        try:
-            libs.append(ctypes.CDLL(path))
-        except OSError:
-            pass
-    return libs
-
-
-OPENBLAS_PREFIXES = ("scipy_openblas", "openblas")  # numpy's bundled build, a system one
-OPENBLAS_SUFFIXES = ("64_", "")  # 64-bit-integer builds, the others
-
-
-def openblas_call(lib, what: str):
-    """``lib``'s ``<prefix>_<what><suffix>`` function, or None."""
-    for prefix in OPENBLAS_PREFIXES:
-        for suffix in OPENBLAS_SUFFIXES:
-            f = getattr(lib, f"{prefix}_{what}{suffix}", None)
-            if f is not None:
-                return f
-    return None
-
-
 def one_blas_thread() -> None:
-    for lib in loaded_openblas():
-        if (f := openblas_call(lib, "set_num_threads")) is not None:
-            f(1)
+    """Limit the BLAS libraries already loaded in this process (numpy's OpenBLAS) to one thread."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
 
 
 def _poll(w: _Worker) -> bool:
