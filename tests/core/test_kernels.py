@@ -26,6 +26,7 @@ from rope_sim.core.ropes.base import RopeOptions
 from rope_sim.core.ropes import linalg_kernels as lk
 from rope_sim.core.ropes import motion_kernels as mk
 from rope_sim.core.ropes import shake_kernels as sk
+from rope_sim.core.ropes import substep_kernels as stk
 
 pytestmark = pytest.mark.skipif(not jit.ENABLED, reason="compares the compiled kernels with Python")
 PKG = Path(__file__).resolve().parents[2] / "src" / "rope_sim"
@@ -67,7 +68,12 @@ def recorded():
         warm_up(kind)
     scenes_run(0.1)
     mp = pytest.MonkeyPatch()
-    calls = {name: [] for name in ("gauss_newton", "closest", "project", "damp", "restore_swing", "push_out")}
+    calls = {name: [] for name in ("gauss_newton", "closest", "project", "damp", "restore_swing", "push_out",
+                                   "chain_substep")}
+    # The chain rope's substep runs as one kernel calling the others; its own source run as Python
+    # calls them through their modules, so the recorders below see their inputs too.
+    mp.setattr(stk, "chain_substep", jit.python_version(stk.chain_substep))
+    _record(mp, stk, "chain_substep", calls["chain_substep"])
     for module, name in ((ck, "gauss_newton"), (sk, "project"), (mk, "damp"), (mk, "restore_swing")):
         _record(mp, module, name, calls[name])
     _record(mp, sk, "closest", calls["closest"], every=1)  # (after a wrap: rare)
@@ -100,10 +106,12 @@ def _same(a, b, scale=1.0):
         assert a == b
 
 
-@pytest.mark.parametrize("name", ["gauss_newton", "closest", "project", "damp", "restore_swing", "push_out"])
+@pytest.mark.parametrize("name", ["gauss_newton", "closest", "project", "damp", "restore_swing", "push_out",
+                                  "chain_substep"])
 def test_each_kernel_matches_its_python_source_on_recorded_inputs(recorded, name):
     k = {"gauss_newton": ck.gauss_newton, "closest": sk.closest, "project": sk.project, "damp": mk.damp,
-         "restore_swing": mk.restore_swing, "push_out": contact.push_out_kernel}[name]
+         "restore_swing": mk.restore_swing, "push_out": contact.push_out_kernel,
+         "chain_substep": stk.chain_substep}[name]
     for args in recorded[name]:
         a1, a2 = [_copy(x) for x in args], [_copy(x) for x in args]
         got = k(*a1)

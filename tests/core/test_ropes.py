@@ -356,12 +356,13 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
     # 100 points on 10 m: Gauss-Newton runs out of its 12 passes in most substeps. After three
     # such projections in a row it gets 4 before full Newton takes over: fewer passes in all,
     # the same rope (both converge to the same tolerance).
-    from rope_sim.core.ropes import chain_solver
+    from rope_sim.core.ropes import chain_solver, substep_kernels
     from rope_sim.core.ropes.base import RopeOptions
 
     def run(adaptive):
         calls = {"gn": 0, "passes": 0}
         orig = chain_solver.project_chain  # (the chain rope's projection: Gauss-Newton, then full Newton)
+        orig_substep = substep_kernels.chain_substep
 
         def counted(*a, **k):
             out = orig(*a, **k)
@@ -369,7 +370,14 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
             calls["passes"] += out[1]
             return out
 
+        def counted_substep(*a):  # (the common substep's projection, in its compiled call)
+            out = orig_substep(*a)
+            calls["gn"] += 1
+            calls["passes"] += out[4]
+            return out
+
         monkeypatch.setattr(chain_solver, "project_chain", counted)
+        monkeypatch.setattr(substep_kernels, "chain_substep", counted_substep)
         world = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
         world.rope.ctx.options = RopeOptions(adaptive_share=adaptive)
         stretch = 0.0
@@ -378,6 +386,7 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
             stretch = max(stretch, world.rope.length / world.rope.rest_length - 1.0)
         p = world.rope.points()
         monkeypatch.setattr(chain_solver, "project_chain", orig)
+        monkeypatch.setattr(substep_kernels, "chain_substep", orig_substep)
         return calls, p, stretch, world.rope._gn_passes
 
     fixed, p0, s0, share0 = run(False)

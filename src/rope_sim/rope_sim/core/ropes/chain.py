@@ -25,7 +25,7 @@ from typing import Any, Mapping
 import numpy as np
 import pymunk
 
-from . import chain_solver
+from . import chain_solver, substep_kernels
 from .base import ROPE_FILTER, Anchor, Rope, RopeContext
 from .body_mirror import BodyMirror
 from .rest import RestMemo
@@ -48,6 +48,15 @@ CONTACT_ROUNDS = 3  # length projection / block push-out alternations per subste
 # converges again: long chains need full Newton in most substeps, short ones only now and then.
 HARD_RUN = 3
 HARD_GN_PASSES = 4
+_NO_CANDIDATES = (np.zeros(0, dtype=np.int64), np.zeros(1), None, np.array((1.0, 0.0, 0.0, 0.0)))  # (no blocks)
+# blocks whose candidates push_out has not looked up for these points yet: chain_substep stops at RAW
+_UNKNOWN_CANDIDATES = _NO_CANDIDATES[:3] + (np.full(4, np.inf),)
+_NO_DAMPING = np.ones(1)  # (also the masses when the swing is not restored)
+_NO_BLOCKS = np.zeros((4, 0))
+
+
+def _rows(blocks) -> np.ndarray:
+    return _NO_BLOCKS if blocks is None else blocks.rows
 
 
 
@@ -208,27 +217,35 @@ class ChainRope(Rope):
         w = self._weights(x)
         w0 = float(w[0])
         alpha_t = self._compliance(h)
+        exact = SETTLE_ACCEL * h * h if settling else 0.0  # off the closest point by at most this (m)
         # pymunk moved the positions with the velocities from before this substep's gravity:
         # predict with the new velocities (symplectic Euler), so gravity enters the projection
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
-        xp = x + self._pending_gravity(h, gravity) * h
-        exact = SETTLE_ACCEL * h * h if settling else 0.0  # off the closest point by at most this (m)
-        xn, lam = self._project(xp, w, alpha_t, h, v, exact)
-        if grip > 0.0 and w[-1] > 0.0 and lam[-1] > 0.0 and (xn[-1] - xp[-1]).real != 0.0:
-            # The rope pulled the feet of an avatar standing still on the ground: they hold it up
-            # to their grip. Project again with the avatar end fixed, and keep that if it
-            # converged, no segment pushes (a straight two-sided chain would shove what is at
-            # its other end) and the feet can take the pull. The projection moves the avatar
-            # after pymunk's contacts, so without this reeling in a light crate drags the
-            # standing avatar along the floor.
-            held = w.copy()
-            held[-1] = 0.0
-            xh, lh = self._project(xp, held, alpha_t, h, v, exact)
-            if self._converged and float(lh.min()) >= 0.0 and self._feet_hold(xh, lh, grip, 1.0 / w[-1], h):
-                xn, lam, w = xh, lh, held
+        g = self._pending_gravity(h, gravity)
         v_in, v_in0 = v, v[0]
-        damped = self.compliant and self._damping > 0.0
-        v = chain_solver.projected_velocities(v, xn, xp, w, h, self._damping_h(h) if damped else None)
+        done = None
+        # the common substep, in one compiled call (a single segment projects as the straight rope's)
+        if grip == 0.0 and not self._dynamic_anchor and len(self.rest) > 1:
+            done = self._substep_kernel(x, v, g, w, alpha_t, h, exact)
+            if done[0] == substep_kernels.DONE:
+                _, xp, xn, v, lam = done
+        if done is None or done[0] != substep_kernels.DONE:
+            xp = x + g * h if done is None else done[1]
+            xn, lam = self._project(xp, w, alpha_t, h, v, exact, done and done[2:])
+            if grip > 0.0 and w[-1] > 0.0 and lam[-1] > 0.0 and (xn[-1] - xp[-1]).real != 0.0:
+                # The rope pulled the feet of an avatar standing still on the ground: they hold it
+                # up to their grip. Project again with the avatar end fixed, and keep that if it
+                # converged, no segment pushes (a straight two-sided chain would shove what is at
+                # its other end) and the feet can take the pull. The projection moves the avatar
+                # after pymunk's contacts, so without this reeling in a light crate drags the
+                # standing avatar along the floor.
+                held = w.copy()
+                held[-1] = 0.0
+                xh, lh = self._project(xp, held, alpha_t, h, v, exact)
+                if self._converged and float(lh.min()) >= 0.0 and self._feet_hold(xh, lh, grip, 1.0 / w[-1], h):
+                    xn, lam, w = xh, lh, held
+            damped = self.compliant and self._damping > 0.0
+            v = chain_solver.projected_velocities(v, xn, xp, w, h, self._damping_h(h) if damped else None)
         self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
         self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
         if self.compliant:
@@ -243,6 +260,49 @@ class ChainRope(Rope):
         if key is not None and settling and self._converged and w is self._w:
             # (within a tenth of what the settling projection resolves, as a force per unit mass)
             self.rest_memo.store(key, x, v_in, xn, v, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
+
+    def _substep_kernel(self, x, v, g, w, alpha_t, h, exact) -> tuple:
+        """The substep by substep_kernels.chain_substep: (DONE, xp, xn, v, λ) when it finished it,
+        else (RAW, xp, xn, λ, passes, converged) of its first projection, for ``_project``."""
+        lam = np.zeros(len(self.rest))
+        iterations = int(self.ctx.params()["physics.iterations"])
+        share = self._gn_passes
+        restore = self._static_anchor is not None and w[-1] > 0.0 and self._calm + 1 > CALM_SUBSTEPS
+        blocks = self.ctx.blocks
+        if blocks is None:
+            cand = _NO_CANDIDATES
+        else:
+            cand = blocks.candidates(len(x), self._radii, self._movable) or _UNKNOWN_CANDIDATES
+        damped = self.compliant and self._damping > 0.0
+        b_h = self._damping_h(h) if damped else _NO_DAMPING
+        status, xp, xn, vn, passes, converged = substep_kernels.chain_substep(
+            x.view(np.float64), v.view(np.float64), g.view(np.float64), h, w, self.rest, alpha_t, lam, iterations,
+            TOLERANCE * self.spacing, exact, share, chain_solver.REAIM_MAX_PASSES, restore,
+            self._point_masses(w) if restore else _NO_DAMPING, self._x.view(np.float64), cand[1], self._movable,
+            _rows(blocks), cand[0], cand[3], b_h, damped)
+        xp, xn = xp.view(np.complex128), xn.view(np.complex128)
+        if status == substep_kernels.DONE:
+            self.passes, self._converged = passes, True
+            self._count_first_round(share, iterations, exact)
+            return status, xp, xn, vn.view(np.complex128), lam
+        return status, xp, xn, lam, passes, converged
+
+    def _count_first_round(self, share: int, iterations: int, exact: float) -> None:
+        """The first projection round's counts: Gauss-Newton's next share, and calm substeps."""
+        if self.ctx.options.adaptive_share:  # (HARD_RUN)
+            # Only the first round, and any projection that did not converge (the settling
+            # one too) starts the count again: full Newton from the short share's iterate can
+            # stall where it converges from the long share's
+            if not self._converged:
+                self._hard = 0
+            elif not exact:  # (the settling projection is full Newton from the start)
+                ran_out = self.passes > chain_solver.gauss_newton_share(iterations, share)
+                self._hard = self._hard + 1 if ran_out else 0
+            self._gn_passes = HARD_GN_PASSES if self._hard >= HARD_RUN else chain_solver.GAUSS_NEWTON_PASSES
+        if not self._converged:
+            self._calm = 0
+        else:
+            self._calm += 1
 
     def _compliance(self, h: float) -> np.ndarray:
         """α̃ = compliance / h² per segment (0: inextensible), kept while h, EA and the rest lengths are."""
@@ -278,10 +338,12 @@ class ChainRope(Rope):
         return np.array_equal(x, self._x) and np.array_equal(v, self._v)
 
     def _project(self, xp: np.ndarray, w: np.ndarray, alpha_t: np.ndarray, h: float, v: np.ndarray,
-                 exact: float) -> tuple[np.ndarray, np.ndarray]:
+                 exact: float, raw: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The length projection alternated with the block push-out (push-out last), and the
-        swing restoration after the first round. Returns the positions and the multipliers."""
-        lam = np.zeros(len(self.rest))
+        swing restoration after the first round. Returns the positions and the multipliers.
+        ``raw``: (positions, multipliers, passes, converged) of the first round's projection, made
+        already (``_substep_kernel``)."""
+        lam = np.zeros(len(self.rest)) if raw is None else raw[1]
         iterations = int(self.ctx.params()["physics.iterations"])
         tol = TOLERANCE * self.spacing
         blocks = self.ctx.blocks
@@ -291,11 +353,15 @@ class ChainRope(Rope):
         for _ in range(CONTACT_ROUNDS if blocks is not None else 1):
             share = self._gn_passes if first else chain_solver.GAUSS_NEWTON_PASSES
             x_in, lam_in = xn, (lam.copy() if not first else None)  # (None: the first round starts from 0)
-            xn, self.passes = chain_solver.project_chain(xn, w, self.rest, alpha_t, lam, iterations, tol, exact, share)
-            # (a projection that converged on its last pass used the whole budget too: it counts
-            # as converged, or it would pause restore_swing)
-            self._converged = self.passes < iterations or chain_solver.lengths_converged(
-                xn, self.rest, alpha_t, lam, tol)
+            if first and raw is not None:
+                xn, self.passes, self._converged = raw[0], raw[2], raw[3]
+            else:
+                xn, self.passes = chain_solver.project_chain(xn, w, self.rest, alpha_t, lam, iterations, tol, exact,
+                                                             share)
+                # (a projection that converged on its last pass used the whole budget too: it
+                # counts as converged, or it would pause restore_swing)
+                self._converged = self.passes < iterations or chain_solver.lengths_converged(
+                    xn, self.rest, alpha_t, lam, tol)
             if not self._converged and not exact:
                 # Full Newton can stall (no step passes its line search) from one Gauss-Newton
                 # share's iterate and converge from the other's; a stalled result leaves a segment
@@ -306,20 +372,10 @@ class ChainRope(Rope):
                 x2, p2 = chain_solver.project_chain(x_in, w, self.rest, alpha_t, lam2, iterations, tol, 0.0, other)
                 if p2 < iterations or chain_solver.lengths_converged(x2, self.rest, alpha_t, lam2, tol):
                     xn, lam[:], self.passes, share, self._converged = x2, lam2, p2, other, True
-            if self.ctx.options.adaptive_share and first:  # (HARD_RUN)
-                # Only the first round, and any projection that did not converge (the settling
-                # one too) starts the count again: full Newton from the short share's iterate can
-                # stall where it converges from the long share's
-                if not self._converged:
-                    self._hard = 0
-                elif not exact:  # (the settling projection is full Newton from the start)
-                    ran_out = self.passes > chain_solver.gauss_newton_share(iterations, share)
-                    self._hard = self._hard + 1 if ran_out else 0
-                self._gn_passes = HARD_GN_PASSES if self._hard >= HARD_RUN else chain_solver.GAUSS_NEWTON_PASSES
-            if not self._converged:
+            if first:
+                self._count_first_round(share, iterations, exact)
+            elif not self._converged:
                 self._calm = 0
-            elif first:
-                self._calm += 1
             # Only while the projection keeps converging: turning a chain whose projection falls
             # short feeds its error into the swing (and can blow its energy up).
             # (it turns the chain about node 0: not while the avatar end is pinned, w = 0, too)

@@ -23,7 +23,8 @@ class BlockSet:
 
     def __init__(self, blocks):
         arr = np.array([(b.x0, b.y0, b.x1, b.y1) for b in blocks], dtype=float).reshape(-1, 4)
-        self.x0, self.y0, self.x1, self.y1 = arr.T.copy()
+        self.rows = arr.T.copy()  # (4, k): x0, y0, x1, y1
+        self.x0, self.y0, self.x1, self.y1 = self.rows
         # The blocks near the points, grown by each point's radius, kept while the points stay
         # within a box CANDIDATE_MARGIN larger than theirs: finding them is most of a push-out
         # that moves nothing (a rope moves centimetres a substep).
@@ -38,9 +39,19 @@ class BlockSet:
         m = CANDIDATE_MARGIN
         big = float(rad.max())
         idx = self.near(lo_x - m - big, lo_y - m - big, hi_x + m + big, hi_y + m + big)
-        self._cand = (radius, movable, count, lo_x - m, hi_x + m, lo_y - m, hi_y + m,
-                      idx.astype(np.int64), np.ascontiguousarray(rad), np.ascontiguousarray(movable, dtype=bool))
+        box = np.array((lo_x - m, hi_x + m, lo_y - m, hi_y + m))
+        self._cand = (radius, movable, count, *box, idx.astype(np.int64), np.array(rad, dtype=float),
+                      np.ascontiguousarray(movable, dtype=bool), box)
         return self._cand
+
+    def candidates(self, count: int, radius, movable) -> tuple | None:
+        """(candidate block indices, radii, movable mask, box (lo x, hi x, lo y, hi y)) that
+        ``push_out`` would use for these points while they stay in the box, or None when it would
+        look the candidates up again (chain_substep's push-out test)."""
+        c = self._cand
+        if c is None or c[0] is not radius or c[1] is not movable or count != c[2]:
+            return None
+        return c[7], c[8], c[9], c[10]
 
     def push_out(self, z: np.ndarray, radius, movable: np.ndarray) -> tuple[np.ndarray, bool]:
         """Move every movable point (complex z) out of every block, by the shortest way.
@@ -61,7 +72,7 @@ class BlockSet:
         if (c is None or c[0] is not radius or c[1] is not movable or len(z) != c[2]
                 or not (c[3] <= lo_x and hi_x <= c[4] and c[5] <= lo_y and hi_y <= c[6])):
             c = self._candidates(len(z), radius, movable, lo_x, hi_x, lo_y, hi_y)
-        idx, rad, mov = c[7:]
+        idx, rad, mov = c[7:10]
         if idx.size == 0:
             return z, False
         out, touched = push_out_kernel(zf, rad, mov, self.x0, self.y0, self.x1, self.y1, idx)

@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .. import jit
-from . import chain_solver, projection
+from . import chain_solver, projection, substep_kernels
 from .contact import BlockSet
 from .grip import holds
 
@@ -36,6 +36,15 @@ def _chain_projection() -> None:
     z = np.array([0j, 0.5 - 0.5j, 1.0 - 1.1j, 1.5 - 1.4j])
     w = np.array([0.0, 100.0, 100.0, 0.2])
     chain_solver.project_closest(z, w, np.full(3, 0.7), np.full(3, 1e-3), np.zeros(3), 3, 1e-9, gn_passes=1)
+    # the chain rope's whole substep (ChainRope._substep_kernel's argument types)
+    zf, m = z.view(np.float64), np.array([0.0, 0.01, 0.01, 5.0])
+    movable = np.array([False, True, True, True])
+    blocks = np.array([[0.4], [-0.6], [0.6], [-0.4]])
+    for damped in (True, False):
+        substep_kernels.chain_substep(zf, zf * 0.1, zf * 0.0, 1 / 240, w, np.full(3, 0.7), np.full(3, 1e-3),
+                                      np.zeros(3), 3, 1e-9, 0.0, 2, chain_solver.REAIM_MAX_PASSES, damped, m, zf,
+                                      np.full(4, 0.05), movable, blocks, np.zeros(1, dtype=np.int64),
+                                      np.array([-9.0, 9.0, -9.0, 9.0]), np.full(3, 0.01), damped)
 
 
 def _chain_motion() -> None:

@@ -1,0 +1,72 @@
+"""A chain rope's whole common substep in one compiled call (ChainRope.post_substep's fast path).
+
+The substep's numerical steps are each a kernel already (chain_kernels, motion_kernels,
+contact); called one by one from Python, the calls and the arrays between them cost more than a
+short chain's arithmetic. ``chain_substep`` runs them in sequence, with the same arithmetic as the
+separate calls: the gravity prediction, the length projection, the swing restoration, the block
+push-out's test against the rope's candidate blocks and the velocities. It stops early
+(``RAW``) wherever the Python path has a decision to make: the projection did not converge, a
+point left the candidate blocks' box or touched a block. The caller then carries on from the
+raw projection exactly as if it had made it itself.
+
+The kernels it runs are called through their modules (``ck.gauss_newton``), so that its source run
+as Python calls whatever those modules hold (tests/core/test_kernels.py records their inputs).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..jit import kernel
+from . import chain_kernels as ck
+from . import contact
+from . import motion_kernels as mk
+
+DONE = 0  # the substep is finished: positions and velocities returned
+RAW = 1  # only the first projection ran: the caller finishes the substep
+
+
+@kernel
+def lengths_within(z, rest, alpha_t, lam, tol):
+    """Whether every segment is within ``tol`` of rest + α̃λ (chain_solver.lengths_converged, whose
+    numpy ``abs`` of complex differences is the C library's hypot: so is ``np.hypot``, compiled or not)."""
+    worst = 0.0
+    for s in range(rest.shape[0]):
+        d = abs(np.hypot(z[2 * s + 2] - z[2 * s], z[2 * s + 3] - z[2 * s + 1]) - rest[s] - alpha_t[s] * lam[s])
+        if not d <= worst:  # (NaN propagates, as numpy's max)
+            worst = d
+    return worst < tol
+
+
+@kernel
+def chain_substep(x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, share, reaim_max, restore, m,
+                  start, rad, movable, blocks, idx, box, b_h, damped):
+    """One substep of a chain rope whose anchor is fixed, from the state pymunk left (interleaved
+    x, y pairs). Returns (status, predicted, projected, velocities, passes, converged).
+
+    ``g`` the pending velocity change per point (its gravity), ``restore`` whether the swing
+    restoration acts if this projection converges, ``blocks`` (4, k) the level's blocks (x0, y0,
+    x1, y1 rows) with ``idx`` the candidate ones and ``box`` (lo x, hi x, lo y, hi y) the box the
+    movable points must stay in for those to be all (an empty box: no blocks), ``damped``
+    whether ``b_h`` (h·b per segment) damps the velocities."""
+    xp = x.copy()
+    for i in range(x.shape[0] // 2):  # as x + g·h with complex g and real h
+        xp[2 * i] = x[2 * i] + (g[2 * i] * h - g[2 * i + 1] * 0.0)
+        xp[2 * i + 1] = x[2 * i + 1] + (g[2 * i] * 0.0 + g[2 * i + 1] * h)
+    xn, passes = ck.gauss_newton(xp, w, rest, alpha_t, lam, iterations, tol, exact, share, reaim_max)
+    converged = passes < iterations or lengths_within(xn, rest, alpha_t, lam, tol)
+    if not converged:
+        return RAW, xp, xn, v, passes, converged
+    xr = xn
+    if restore:
+        xr = mk.restore_swing(xn, start, v, m, h)[0]
+    if box[0] <= box[1]:  # the level has blocks
+        count, lo_x, hi_x, lo_y, hi_y = mk.movable_bounds(xr, movable)
+        if count > 0:
+            if not (box[0] <= lo_x and hi_x <= box[1] and box[2] <= lo_y and hi_y <= box[3]):
+                return RAW, xp, xn, v, passes, converged
+            if idx.shape[0] > 0:
+                touched = contact.push_out_kernel(xr, rad, movable, blocks[0], blocks[1], blocks[2], blocks[3], idx)[1]
+                if touched:
+                    return RAW, xp, xn, v, passes, converged
+    vn = mk.projected_velocities(v, xr, xp, w, h, b_h, damped)
+    return DONE, xp, xr, vn, passes, converged
