@@ -1,15 +1,16 @@
 """The chain's state exchange with pymunk: chosen bodies' positions and velocities in one batch call.
 
 The state crosses between pymunk and numpy through pymunk's batch API, one call each way per
-substep, so no Python loop runs over the points in the step. A rope's points are added to the
-space one after another, so they usually sit in a run of pymunk's body order: the mirror then
-copies them with slices, not a gather.
+substep, so no Python loop runs over the points in the step; the rows go between pymunk's buffer
+and the rope's complex arrays in one kernel call each way (``gather``, ``scatter``).
 """
 from __future__ import annotations
 
 import numpy as np
 import pymunk
 import pymunk.batch as pb
+
+from ..jit import kernel
 
 _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 # pymunk.batch's get/set_space_bodies make a request struct and look the iterator up on every call;
@@ -53,9 +54,8 @@ SHARED_BUFFERS = BatchBuffers()
 class BodyMirror:
     """Reads and writes chosen bodies' positions and velocities in one batch call.
 
-    The state is kept as complex numbers: each (px, py, vx, vy) row viewed as two complex
-    values, so a read or a write is one fancy index each for positions and velocities. A
-    leading point that is not a pymunk body (the rope's anchor) is passed in and out alongside.
+    The state is kept as complex numbers x + iy, positions and velocities. A leading point that
+    is not a pymunk body (the rope's anchor) is passed in and out alongside.
 
     Keeps an index of where each chosen body sits in pymunk's native body order;
     the index is rebuilt only when that order changes: the rope added or removed
@@ -71,15 +71,9 @@ class BodyMirror:
         self._want: np.ndarray = np.zeros(0, dtype=np.int64)
         self._index: np.ndarray = np.zeros(0, dtype=np.intp)  # the anchor row first, then the bodies
         self.data = np.zeros((1, 4))  # all bodies + the anchor row: px, py, vx, vy
-        self._cplx = self.data.view(complex)  # the same memory as (position, velocity) pairs
         self._out: pb.Buffer | None = None
         self._get = _request(self._read)
         self._set = None
-        self._bodies = np.zeros(0, dtype=np.intp)
-        # the rows of the chosen bodies but the last when they are consecutive in pymunk's order, and
-        # the last's row (a rope's points are added in a run; the avatar at its end was added before)
-        self._span: slice | None = None
-        self._last = 0
 
     def choose(self, bodies: list[pymunk.Body]) -> None:
         self._want = np.array([b.id for b in bodies], dtype=np.int64)
@@ -97,23 +91,9 @@ class BodyMirror:
         count = fresh.shape[0]
         if count + 1 != self.data.shape[0]:
             self.data, self._out = self._buffers.write(count)
-            self._cplx = self.data.view(complex)
             self._index[0] = count
             self._set = _request(self._out)
-        self.data[:count] = fresh
-        cp = self._cplx
-        span = self._span
-        if span is not None:  # (slice copies instead of a gather: the rope's bodies are in a run)
-            m, last = len(self._index), self._last
-            x, v = np.empty(m, dtype=complex), np.empty(m, dtype=complex)
-            x[0], v[0] = anchor_z, anchor_v
-            x[1:m - 1], v[1:m - 1] = cp[span, 0], cp[span, 1]
-            x[m - 1], v[m - 1] = cp[last, 0], cp[last, 1]
-            return x, v
-        cp[count, 0] = anchor_z
-        cp[count, 1] = anchor_v
-        idx = self._index
-        return cp[idx, 0], cp[idx, 1]
+        return gather(fresh, self.data, self._index, anchor_z, anchor_v)
 
     def _fetch(self) -> np.ndarray:
         """Every body's (px, py, vx, vy) rows, in pymunk's native order (a view of the read buffer)."""
@@ -134,26 +114,39 @@ class BodyMirror:
         where = {int(i): k for k, i in enumerate(ids)}
         # A chosen body missing here would be asleep: nothing sleeps while a rope exists.
         self._index = np.array([len(ids)] + [where[int(i)] for i in self._want], dtype=np.intp)
-        self._bodies = self._index[1:]
-        b = self._bodies
-        run = b.size > 1 and bool(np.all(np.diff(b[:-1]) == 1))
-        self._span = slice(int(b[0]), int(b[-2]) + 1) if run else None
-        self._last = int(b[-1]) if b.size else 0
 
     def write(self, z: np.ndarray, v: np.ndarray) -> None:
         """Write back the bodies' rows of ``z``, ``v`` (as read: the anchor first, not written)."""
-        cp, span = self._cplx, self._span
-        if span is not None:
-            last = self._last
-            cp[span, 0] = z[1:-1]
-            cp[span, 1] = v[1:-1]
-            cp[last, 0] = z[-1]
-            cp[last, 1] = v[-1]
-        else:
-            cp[self._bodies, 0] = z[1:]
-            cp[self._bodies, 1] = v[1:]
+        scatter(self.data, self._index, z, v)
         arr = self._out._float_arr  # (as pymunk.batch.set_space_bodies: iterate from the first row)
         num = arr.num
         arr.num = 0
         pb.lib.cpSpaceEachBody(self.space._space, _SET, self._set)
         arr.num = num
+
+
+@kernel
+def gather(fresh, data, index, anchor_z, anchor_v):
+    """Copy every body's (px, py, vx, vy) row ``fresh`` into the write buffer ``data`` (so the
+    bodies the rope does not move are written back as they were) and return the complex
+    positions and velocities of rows ``index[1:]``, after the anchor's."""
+    for i in range(fresh.shape[0]):
+        for j in range(4):
+            data[i, j] = fresh[i, j]
+    m = index.shape[0]
+    x, v = np.empty(m, dtype=np.complex128), np.empty(m, dtype=np.complex128)
+    x[0], v[0] = anchor_z, anchor_v
+    for k in range(1, m):
+        r = index[k]
+        x[k] = complex(data[r, 0], data[r, 1])
+        v[k] = complex(data[r, 2], data[r, 3])
+    return x, v
+
+
+@kernel
+def scatter(data, index, z, v):
+    """Write complex positions and velocities ``z[1:]``, ``v[1:]`` into rows ``index[1:]``."""
+    for k in range(1, index.shape[0]):
+        r = index[k]
+        data[r, 0], data[r, 1] = z[k].real, z[k].imag
+        data[r, 2], data[r, 3] = v[k].real, v[k].imag

@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .. import jit
-from . import chain_solver, projection, substep_kernels
+from . import body_mirror, chain_solver, projection, substep_kernels
 from .contact import BlockSet
 from .grip import holds
 
@@ -54,6 +54,8 @@ def _chain_motion() -> None:
         chain_solver.projected_velocities(z * 0.1, z, z * 0.99, w, 1 / 240, b_h)
     chain_solver.restore_swing(z, z, z * 0.01j, np.array([0.0, 0.01, 0.01, 5.0]), 1 / 240)
     chain_solver.states_close(z, z, z, z, 1e-9, 1e-9)
+    fresh, rows, index = np.zeros((2, 4)), np.zeros((3, 4)), np.array([2, 1, 0], dtype=np.intp)  # (BodyMirror's)
+    body_mirror.scatter(rows, index, *body_mirror.gather(fresh, rows, index, 0j, 0j))
     chain_solver.state_summary(z, z)
     holds(np.complex128(0.1 + 0.2j), 1.0, 5.0)
 
