@@ -373,7 +373,7 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
         def counted_substep(*a):  # (the common substep's projection, in its compiled call)
             out = orig_substep(*a)
             calls["gn"] += 1
-            calls["passes"] += out[4]
+            calls["passes"] += out[3]
             return out
 
         monkeypatch.setattr(chain_solver, "project_chain", counted)

@@ -228,10 +228,10 @@ class ChainRope(Rope):
         if grip == 0.0 and not self._dynamic_anchor and len(self.rest) > 1:
             done = self._substep_kernel(x, v, g, w, alpha_t, h, exact)
             if done[0] == substep_kernels.DONE:
-                _, xp, xn, v, lam = done
+                _, xn, v, lam = done
         if done is None or done[0] != substep_kernels.DONE:
-            xp = x + g * h if done is None else done[1]
-            xn, lam = self._project(xp, w, alpha_t, h, v, exact, done and done[2:])
+            xp = x + g * h
+            xn, lam = self._project(xp, w, alpha_t, h, v, exact, done and done[1:])
             if grip > 0.0 and w[-1] > 0.0 and lam[-1] > 0.0 and (xn[-1] - xp[-1]).real != 0.0:
                 # The rope pulled the feet of an avatar standing still on the ground: they hold it
                 # up to their grip. Project again with the avatar end fixed, and keep that if it
@@ -262,8 +262,8 @@ class ChainRope(Rope):
             self.rest_memo.store(key, x, v_in, xn, v, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
 
     def _substep_kernel(self, x, v, g, w, alpha_t, h, exact) -> tuple:
-        """The substep by substep_kernels.chain_substep: (DONE, xp, xn, v, λ) when it finished it,
-        else (RAW, xp, xn, λ, passes, converged) of its first projection, for ``_project``."""
+        """The substep by substep_kernels.chain_substep: (DONE, xn, v, λ) when it finished it,
+        else (RAW, xn, λ, passes, converged) of its first projection, for ``_project``."""
         lam = np.zeros(len(self.rest))
         iterations = int(self.ctx.params()["physics.iterations"])
         share = self._gn_passes
@@ -275,17 +275,15 @@ class ChainRope(Rope):
             cand = blocks.candidates(len(x), self._radii, self._movable) or _UNKNOWN_CANDIDATES
         damped = self.compliant and self._damping > 0.0
         b_h = self._damping_h(h) if damped else _NO_DAMPING
-        status, xp, xn, vn, passes, converged = substep_kernels.chain_substep(
-            x.view(np.float64), v.view(np.float64), g.view(np.float64), h, w, self.rest, alpha_t, lam, iterations,
-            TOLERANCE * self.spacing, exact, share, chain_solver.REAIM_MAX_PASSES, restore,
-            self._point_masses(w) if restore else _NO_DAMPING, self._x.view(np.float64), cand[1], self._movable,
-            _rows(blocks), cand[0], cand[3], b_h, damped)
-        xp, xn = xp.view(np.complex128), xn.view(np.complex128)
+        status, xn, vn, passes, converged = substep_kernels.chain_substep(
+            x, v, g, h, w, self.rest, alpha_t, lam, iterations, TOLERANCE * self.spacing, exact, share,
+            chain_solver.REAIM_MAX_PASSES, restore, self._point_masses(w) if restore else _NO_DAMPING, self._x,
+            cand[1], self._movable, _rows(blocks), cand[0], cand[3], b_h, damped)
         if status == substep_kernels.DONE:
             self.passes, self._converged = passes, True
             self._count_first_round(share, iterations, exact)
-            return status, xp, xn, vn.view(np.complex128), lam
-        return status, xp, xn, lam, passes, converged
+            return status, xn, vn, lam
+        return status, xn, lam, passes, converged
 
     def _count_first_round(self, share: int, iterations: int, exact: float) -> None:
         """The first projection round's counts: Gauss-Newton's next share, and calm substeps."""

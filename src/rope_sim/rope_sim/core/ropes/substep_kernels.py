@@ -40,33 +40,35 @@ def lengths_within(z, rest, alpha_t, lam, tol):
 @kernel
 def chain_substep(x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, share, reaim_max, restore, m,
                   start, rad, movable, blocks, idx, box, b_h, damped):
-    """One substep of a chain rope whose anchor is fixed, from the state pymunk left (interleaved
-    x, y pairs). Returns (status, predicted, projected, velocities, passes, converged).
+    """One substep of a chain rope whose anchor is fixed, from the state pymunk left (complex
+    positions ``x``, velocities ``v``). Returns (status, positions, velocities, passes, converged):
+    at DONE the substep's, at RAW the first projection's positions and ``v`` itself.
 
-    ``g`` the pending velocity change per point (its gravity), ``restore`` whether the swing
-    restoration acts if this projection converges, ``blocks`` (4, k) the level's blocks (x0, y0,
-    x1, y1 rows) with ``idx`` the candidate ones and ``box`` (lo x, hi x, lo y, hi y) the box the
-    movable points must stay in for those to be all (an empty box: no blocks), ``damped``
-    whether ``b_h`` (h·b per segment) damps the velocities."""
-    xp = x.copy()
-    for i in range(x.shape[0] // 2):  # as x + g·h with complex g and real h
-        xp[2 * i] = x[2 * i] + (g[2 * i] * h - g[2 * i + 1] * 0.0)
-        xp[2 * i + 1] = x[2 * i + 1] + (g[2 * i] * 0.0 + g[2 * i + 1] * h)
+    ``g`` the pending velocity change per point (its gravity), ``start`` where the substep began,
+    ``restore`` whether the swing restoration acts if this projection converges, ``blocks`` (4, k)
+    the level's blocks (x0, y0, x1, y1 rows) with ``idx`` the candidate ones and ``box`` (lo x,
+    hi x, lo y, hi y) the box the movable points must stay in for those to be all (an empty box:
+    no blocks), ``damped`` whether ``b_h`` (h·b per segment) damps the velocities."""
+    xf, gf, vf = x.view(np.float64), g.view(np.float64), v.view(np.float64)
+    xp = np.empty_like(xf)
+    for i in range(xf.shape[0] // 2):  # as x + g·h with complex g and real h
+        xp[2 * i] = xf[2 * i] + (gf[2 * i] * h - gf[2 * i + 1] * 0.0)
+        xp[2 * i + 1] = xf[2 * i + 1] + (gf[2 * i] * 0.0 + gf[2 * i + 1] * h)
     xn, passes = ck.gauss_newton(xp, w, rest, alpha_t, lam, iterations, tol, exact, share, reaim_max)
     converged = passes < iterations or lengths_within(xn, rest, alpha_t, lam, tol)
     if not converged:
-        return RAW, xp, xn, v, passes, converged
+        return RAW, xn.view(np.complex128), v, passes, converged
     xr = xn
     if restore:
-        xr = mk.restore_swing(xn, start, v, m, h)[0]
+        xr = mk.restore_swing(xn, start.view(np.float64), vf, m, h)[0]
     if box[0] <= box[1]:  # the level has blocks
         count, lo_x, hi_x, lo_y, hi_y = mk.movable_bounds(xr, movable)
         if count > 0:
             if not (box[0] <= lo_x and hi_x <= box[1] and box[2] <= lo_y and hi_y <= box[3]):
-                return RAW, xp, xn, v, passes, converged
+                return RAW, xn.view(np.complex128), v, passes, converged
             if idx.shape[0] > 0:
                 touched = contact.push_out_kernel(xr, rad, movable, blocks[0], blocks[1], blocks[2], blocks[3], idx)[1]
                 if touched:
-                    return RAW, xp, xn, v, passes, converged
-    vn = mk.projected_velocities(v, xr, xp, w, h, b_h, damped)
-    return DONE, xp, xr, vn, passes, converged
+                    return RAW, xn.view(np.complex128), v, passes, converged
+    vn = mk.projected_velocities(vf, xr, xp, w, h, b_h, damped)
+    return DONE, xr.view(np.complex128), vn.view(np.complex128), passes, converged

@@ -37,12 +37,12 @@ def _chain_projection() -> None:
     w = np.array([0.0, 100.0, 100.0, 0.2])
     chain_solver.project_closest(z, w, np.full(3, 0.7), np.full(3, 1e-3), np.zeros(3), 3, 1e-9, gn_passes=1)
     # the chain rope's whole substep (ChainRope._substep_kernel's argument types)
-    zf, m = z.view(np.float64), np.array([0.0, 0.01, 0.01, 5.0])
+    m = np.array([0.0, 0.01, 0.01, 5.0])
     movable = np.array([False, True, True, True])
     blocks = np.array([[0.4], [-0.6], [0.6], [-0.4]])
     for damped in (True, False):
-        substep_kernels.chain_substep(zf, zf * 0.1, zf * 0.0, 1 / 240, w, np.full(3, 0.7), np.full(3, 1e-3),
-                                      np.zeros(3), 3, 1e-9, 0.0, 2, chain_solver.REAIM_MAX_PASSES, damped, m, zf,
+        substep_kernels.chain_substep(z, z * 0.1, z * 0.0, 1 / 240, w, np.full(3, 0.7), np.full(3, 1e-3),
+                                      np.zeros(3), 3, 1e-9, 0.0, 2, chain_solver.REAIM_MAX_PASSES, damped, m, z,
                                       np.full(4, 0.05), movable, blocks, np.zeros(1, dtype=np.int64),
                                       np.array([-9.0, 9.0, -9.0, 9.0]), np.full(3, 0.01), damped)
 
