@@ -74,6 +74,7 @@ class BodyMirror:
         self._out: pb.Buffer | None = None
         self._get = _request(self._read)
         self._set = None
+        self._view: tuple | None = None  # (native pointer, count, numpy view) of the read buffer
 
     def choose(self, bodies: list[pymunk.Body]) -> None:
         self._want = np.array([b.id for b in bodies], dtype=np.int64)
@@ -98,10 +99,17 @@ class BodyMirror:
     def _fetch(self) -> np.ndarray:
         """Every body's (px, py, vx, vy) rows, in pymunk's native order (a view of the read buffer)."""
         buf = self._read
-        buf._float_arr.num = 0
+        fa = buf._float_arr
+        fa.num = 0
         buf._int_arr.num = 0
         pb.lib.cpSpaceEachBody(self.space._space, _GET, self._get)
-        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+        # the same native array with the same count as last time: the same view (making one costs
+        # more than the read)
+        ptr, num = fa.arr, fa.num
+        view = self._view
+        if view is None or view[1] != num or view[0] != ptr:
+            view = self._view = (ptr, num, np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4))
+        return view[2]
 
     def _reindex(self) -> None:
         """Find the chosen bodies in pymunk's native order (only after the order changed)."""
