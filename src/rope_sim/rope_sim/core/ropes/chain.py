@@ -208,7 +208,7 @@ class ChainRope(Rope):
         settling = abs(v[-1]) < SETTLE_SPEED and grip == 0.0
         # what a resting substep depends on: only to recall the stored one or to store this one
         key = self._rest_key(h, grip, gravity) if settling or not self.rest_memo.empty else None
-        if key is None:
+        if key is None and not self.rest_memo.empty:
             self.rest_memo.clear()
         again = self.rest_memo.recall(key, x, v) if key is not None else None
         if again is not None:
@@ -247,16 +247,12 @@ class ChainRope(Rope):
             damped = self.compliant and self._damping > 0.0
             v = chain_solver.projected_velocities(v, xn, xp, w, h, self._damping_h(h) if damped else None)
         self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
-        self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
-        if self.compliant:
-            # T = EA·strain of the end segments, from the final geometry: the multipliers summed
-            # over the contact rounds overstate it when a block pushes the points back
-            r0, r1 = float(self.rest[0]), float(self.rest[-1])
-            self.anchor_tension = self._stiffness * max(abs(complex(xn[1] - xn[0])) - r0, 0.0) / r0
-            self.tension = self._stiffness * max(abs(complex(xn[-1] - xn[-2])) - r1, 0.0) / r1
-        else:
-            self.tension = float(lam[-1] / (h * h))
-            self.anchor_tension = float(lam[0] / (h * h))
+        if self._dynamic_anchor:
+            self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
+        # compliant: T = EA·strain of the end segments, from the final geometry: the multipliers
+        # summed over the contact rounds overstate it when a block pushes the points back
+        self.anchor_tension, self.tension = substep_kernels.end_tensions(xn, lam, self.rest, self._stiffness, h,
+                                                                         self.compliant)
         if key is not None and settling and self._converged and w is self._w:
             # (within a tenth of what the settling projection resolves, as a force per unit mass)
             self.rest_memo.store(key, x, v_in, xn, v, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)

@@ -72,3 +72,19 @@ def chain_substep(x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, sha
                     return RAW, xn.view(np.complex128), v, passes, converged
     vn = mk.projected_velocities(vf, xr, xp, w, h, b_h, damped)
     return DONE, xr.view(np.complex128), vn.view(np.complex128), passes, converged
+
+
+@kernel
+def end_tensions(z, lam, rest, stiffness, h, compliant):
+    """(anchor end, avatar end) tension of a chain: EA·strain of its end segments when
+    ``compliant`` (never negative), else the end multipliers / h²."""
+    if not compliant:
+        return lam[0] / (h * h), lam[-1] / (h * h)
+    n = rest.shape[0]
+    r0, r1 = rest[0], rest[n - 1]
+    d0 = z[1] - z[0]
+    d1 = z[n] - z[n - 1]
+    s0 = np.hypot(d0.real, d0.imag) - r0
+    s1 = np.hypot(d1.real, d1.imag) - r1
+    # (as Python's max(s, 0.0): a NaN stretch stays NaN)
+    return stiffness * (0.0 if 0.0 > s0 else s0) / r0, stiffness * (0.0 if 0.0 > s1 else s1) / r1

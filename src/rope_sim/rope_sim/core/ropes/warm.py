@@ -38,6 +38,8 @@ def _chain_projection() -> None:
     chain_solver.project_closest(z, w, np.full(3, 0.7), np.full(3, 1e-3), np.zeros(3), 3, 1e-9, gn_passes=1)
     # the chain rope's whole substep (ChainRope._substep_kernel's argument types)
     m = np.array([0.0, 0.01, 0.01, 5.0])
+    for compliant in (True, False):
+        substep_kernels.end_tensions(z, np.zeros(3), np.full(3, 0.7), 2e4, 1 / 240, compliant)
     movable = np.array([False, True, True, True])
     blocks = np.array([[0.4], [-0.6], [0.6], [-0.4]])
     for damped in (True, False):
