@@ -187,14 +187,14 @@ def test_the_solvers_give_the_dense_solution_compiled_and_as_python():
         for r in range(min(4, 2 * n)):
             ab[r, :2 * n - r] = np.diag(spd, -r)
         bb = rng.normal(size=2 * n)
-        for fn in (lk.band_cholesky_solve, jit.python_version(lk.band_cholesky_solve)):
+        for fn in (lk.band_ldl_solve, jit.python_version(lk.band_ldl_solve)):
             x = bb.copy()
             assert fn(ab.copy(), x) == 0
             np.testing.assert_allclose(spd @ x, bb, atol=1e-10)
     # where LAPACK reports failure, so do they (the callers then fall back)
     assert lk.spd_tridiag_solve(np.array([1.0, -1.0]), np.array([0.5]), np.ones(2), np.empty(2)) == 2
     assert lk.tridiag_solve(np.zeros(1), np.zeros(2), np.zeros(1), np.ones(2)) == 1
-    assert lk.band_cholesky_solve(np.array([[1.0, 1.0], [2.0, 0.0]]), np.ones(2)) == 2
+    assert lk.band_ldl_solve(np.array([[1.0, 1.0], [2.0, 0.0]]), np.ones(2)) == 2
 
 
 # --- whole scenes: the compiled path against the Python reference over 10 s ----------------------

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..jit import kernel
-from .linalg_kernels import band_cholesky_solve, max_abs, spd_tridiag_solve
+from .linalg_kernels import band_ldl_solve, max_abs, spd_tridiag_solve
 
 _NO_BEND = 1e250  # 1/(geometric stiffness) of a segment without tension: no transverse coupling
 
@@ -199,7 +199,7 @@ def kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, statio
         for clamp in (False, True):
             kkt_matrix(ab, w, alpha_t, lam, length, nx, ny, clamp)
             sol[:] = rhs
-            info = band_cholesky_solve(ab, sol)
+            info = band_ldl_solve(ab, sol)
             if info == 0:
                 break
         if info != 0:

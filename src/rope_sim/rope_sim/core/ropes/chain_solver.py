@@ -186,8 +186,8 @@ def _kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, stati
     stiffness that Gauss-Newton leaves out, rank one per segment. With a transverse multiplier
     μ = (λ/l)·T·dx per segment beside dλ, the nodes drop out (M is diagonal) and what is left
     is a system in segment space, (J; T)·W·(J; T)ᵀ + diag(α̃, l/λ), block tridiagonal in 2×2
-    blocks and positive definite while every λ ≥ 0: a banded Cholesky (LAPACK ``dpbsv``'s
-    algorithm, 3 sub-diagonals) on 2n unknowns: the same Newton step as the full (x, y, λ)
+    blocks and positive definite while every λ ≥ 0: a banded LDLᵀ (linalg_kernels.band_ldl_solve,
+    3 sub-diagonals) on 2n unknowns: the same Newton step as the full (x, y, λ)
     system, with fewer unknowns and a symmetric solve. A compressed segment (λ < 0) makes it
     indefinite: its geometric stiffness is then dropped (a Gauss-Newton direction for that
     segment). Fixed nodes (w = 0) do not move. A step that does not reduce the residual max|r| +

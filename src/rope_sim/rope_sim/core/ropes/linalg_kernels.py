@@ -2,12 +2,12 @@
 
 The rope's systems are tridiagonal or 7-banded and have a few to a few hundred unknowns: at
 that size calling LAPACK through scipy costs more than the solve itself, and a kernel cannot
-call it anyway. Each routine follows the LAPACK routine it replaces step by step, so it fails
-where LAPACK does (a non-positive pivot, a zero pivot) and the callers keep their fallbacks.
+call it anyway. Each routine follows a LAPACK routine's algorithm step by step (the band solve:
+``dptsv``'s LDLᵀ on a band, where ``dpbsv`` would take a Cholesky), so it fails where LAPACK does
+(a non-positive pivot, a zero pivot) and the callers keep their fallbacks.
 """
 from __future__ import annotations
 
-import math
 
 from ..jit import kernel
 
@@ -73,36 +73,50 @@ def tridiag_solve(dl, d, du, b):
 
 
 @kernel
-def band_cholesky_solve(ab, b):
+def band_ldl_solve(ab, b):
     """Solve A x = b in place for a symmetric positive definite band matrix in LAPACK's lower
-    band storage (``ab[i - j, j] = A[i, j]``, ``ab.shape[0] - 1`` sub-diagonals): ``dpbsv``
-    (unblocked ``dpbtf2`` Cholesky, then the two triangular solves). ``ab`` is overwritten by
-    the factor. Returns info: 0, or k > 0 when the leading minor k is not positive definite."""
+    band storage (``ab[i - j, j] = A[i, j]``, ``ab.shape[0] - 1`` sub-diagonals): A = L·D·Lᵀ
+    (the band form of ``dptsv``'s LDLᵀ), then the two triangular solves. ``ab`` is overwritten
+    by the factors (D on the diagonal row, L's unit-diagonal columns below). Returns info: 0, or
+    k > 0 when pivot k is not positive (or NaN): where ``dpbsv``'s Cholesky stops too, its pivot
+    being the square root of this one. No square roots: the factorization's critical path (one
+    pivot to the next) is a division, a product and a difference, so it takes a third less time
+    than the Cholesky's at a few hundred unknowns; three sub-diagonals (full Newton's) unrolled."""
     kd = ab.shape[0] - 1
     n = ab.shape[1]
     for j in range(n):
-        ajj = ab[0, j]
-        if ajj <= 0.0 or ajj != ajj:
+        dj = ab[0, j]
+        if dj <= 0.0 or dj != dj:
             return j + 1
-        ajj = math.sqrt(ajj)
-        ab[0, j] = ajj
+        if kd == 3 and j + 3 < n:
+            a1, a2, a3 = ab[1, j], ab[2, j], ab[3, j]
+            l1, l2, l3 = a1 / dj, a2 / dj, a3 / dj
+            ab[0, j + 1] -= a1 * l1
+            ab[1, j + 1] -= a2 * l1
+            ab[2, j + 1] -= a3 * l1
+            ab[0, j + 2] -= a2 * l2
+            ab[1, j + 2] -= a3 * l2
+            ab[0, j + 3] -= a3 * l3
+            ab[1, j], ab[2, j], ab[3, j] = l1, l2, l3
+            continue
         kn = min(kd, n - 1 - j)
-        inv = 1.0 / ajj
-        for r in range(1, kn + 1):
-            ab[r, j] = ab[r, j] * inv
-        for c in range(kn):  # the trailing block minus x·xᵀ, x = ab[1:kn+1, j]
-            xc = ab[1 + c, j]
+        for c in range(kn):  # the trailing block minus a·lᵀ (a the column below the pivot, l = a / d)
+            lc = ab[1 + c, j] / dj
             for r in range(c, kn):
-                ab[r - c, j + 1 + c] -= ab[1 + r, j] * xc
+                ab[r - c, j + 1 + c] -= ab[1 + r, j] * lc
+        for r in range(1, kn + 1):
+            ab[r, j] = ab[r, j] / dj
     for j in range(n):  # L y = b
+        bj = b[j]
+        for r in range(1, min(kd, n - 1 - j) + 1):
+            b[j + r] -= ab[r, j] * bj
+    for j in range(n):  # D z = y
         b[j] = b[j] / ab[0, j]
-        for r in range(1, min(kd, n - 1 - j) + 1):
-            b[j + r] -= ab[r, j] * b[j]
-    for j in range(n - 1, -1, -1):  # Lᵀ x = y
+    for j in range(n - 1, -1, -1):  # Lᵀ x = z
         s = b[j]
-        for r in range(1, min(kd, n - 1 - j) + 1):
+        for r in range(min(kd, n - 1 - j), 0, -1):
             s -= ab[r, j] * b[j + r]
-        b[j] = s / ab[0, j]
+        b[j] = s
     return 0
 
 
