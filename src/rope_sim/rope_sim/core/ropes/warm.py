@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .. import jit
-from . import chain_solver, projection
+from . import body_mirror, chain_solver, projection, substep_kernels
 from .contact import BlockSet
 from .grip import holds
 
@@ -36,6 +36,17 @@ def _chain_projection() -> None:
     z = np.array([0j, 0.5 - 0.5j, 1.0 - 1.1j, 1.5 - 1.4j])
     w = np.array([0.0, 100.0, 100.0, 0.2])
     chain_solver.project_closest(z, w, np.full(3, 0.7), np.full(3, 1e-3), np.zeros(3), 3, 1e-9, gn_passes=1)
+    # the chain rope's whole substep (ChainRope._substep_kernel's argument types)
+    m = np.array([0.0, 0.01, 0.01, 5.0])
+    for compliant in (True, False):
+        substep_kernels.end_tensions(z, np.zeros(3), np.full(3, 0.7), 2e4, 1 / 240, compliant)
+    movable = np.array([False, True, True, True])
+    blocks = np.array([[0.4], [-0.6], [0.6], [-0.4]])
+    for damped in (True, False):
+        substep_kernels.chain_substep(z, z * 0.1, z * 0.0, 1 / 240, w, np.full(3, 0.7), np.full(3, 1e-3),
+                                      np.zeros(3), 3, 1e-9, 0.0, 2, chain_solver.REAIM_MAX_PASSES, damped, m, z,
+                                      np.full(4, 0.05), movable, blocks, np.zeros(1, dtype=np.int64),
+                                      np.array([-9.0, 9.0, -9.0, 9.0]), np.full(3, 0.01), damped)
 
 
 def _chain_motion() -> None:
@@ -45,6 +56,8 @@ def _chain_motion() -> None:
         chain_solver.projected_velocities(z * 0.1, z, z * 0.99, w, 1 / 240, b_h)
     chain_solver.restore_swing(z, z, z * 0.01j, np.array([0.0, 0.01, 0.01, 5.0]), 1 / 240)
     chain_solver.states_close(z, z, z, z, 1e-9, 1e-9)
+    fresh, rows, index = np.zeros((2, 4)), np.zeros((3, 4)), np.array([2, 1, 0], dtype=np.intp)  # (BodyMirror's)
+    body_mirror.scatter(rows, index, *body_mirror.gather(fresh, rows, index, 0j, 0j))
     chain_solver.state_summary(z, z)
     holds(np.complex128(0.1 + 0.2j), 1.0, 5.0)
 

@@ -1,0 +1,90 @@
+"""A chain rope's whole common substep in one compiled call (ChainRope.post_substep's fast path).
+
+The substep's numerical steps are each a kernel already (chain_kernels, motion_kernels,
+contact); called one by one from Python, the calls and the arrays between them cost more than a
+short chain's arithmetic. ``chain_substep`` runs them in sequence, with the same arithmetic as the
+separate calls: the gravity prediction, the length projection, the swing restoration, the block
+push-out's test against the rope's candidate blocks and the velocities. It stops early
+(``RAW``) wherever the Python path has a decision to make: the projection did not converge, a
+point left the candidate blocks' box or touched a block. The caller then carries on from the
+raw projection exactly as if it had made it itself.
+
+The kernels it runs are called through their modules (``ck.gauss_newton``), so that its source run
+as Python calls whatever those modules hold (tests/core/test_kernels.py records their inputs).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..jit import kernel
+from . import chain_kernels as ck
+from . import contact
+from . import motion_kernels as mk
+
+DONE = 0  # the substep is finished: positions and velocities returned
+RAW = 1  # only the first projection ran: the caller finishes the substep
+
+
+@kernel
+def lengths_within(z, rest, alpha_t, lam, tol):
+    """Whether every segment is within ``tol`` of rest + α̃λ (chain_solver.lengths_converged, whose
+    numpy ``abs`` of complex differences is the C library's hypot: so is ``np.hypot``, compiled or not)."""
+    worst = 0.0
+    for s in range(rest.shape[0]):
+        d = abs(np.hypot(z[2 * s + 2] - z[2 * s], z[2 * s + 3] - z[2 * s + 1]) - rest[s] - alpha_t[s] * lam[s])
+        if not d <= worst:  # (NaN propagates, as numpy's max)
+            worst = d
+    return worst < tol
+
+
+@kernel
+def chain_substep(x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, share, reaim_max, restore, m,
+                  start, rad, movable, blocks, idx, box, b_h, damped):
+    """One substep of a chain rope whose anchor is fixed, from the state pymunk left (complex
+    positions ``x``, velocities ``v``). Returns (status, positions, velocities, passes, converged):
+    at DONE the substep's, at RAW the first projection's positions and ``v`` itself.
+
+    ``g`` the pending velocity change per point (its gravity), ``start`` where the substep began,
+    ``restore`` whether the swing restoration acts if this projection converges, ``blocks`` (4, k)
+    the level's blocks (x0, y0, x1, y1 rows) with ``idx`` the candidate ones and ``box`` (lo x,
+    hi x, lo y, hi y) the box the movable points must stay in for those to be all (an empty box:
+    no blocks), ``damped`` whether ``b_h`` (h·b per segment) damps the velocities."""
+    xf, gf, vf = x.view(np.float64), g.view(np.float64), v.view(np.float64)
+    xp = np.empty_like(xf)
+    for i in range(xf.shape[0] // 2):  # as x + g·h with complex g and real h
+        xp[2 * i] = xf[2 * i] + (gf[2 * i] * h - gf[2 * i + 1] * 0.0)
+        xp[2 * i + 1] = xf[2 * i + 1] + (gf[2 * i] * 0.0 + gf[2 * i + 1] * h)
+    xn, passes = ck.gauss_newton(xp, w, rest, alpha_t, lam, iterations, tol, exact, share, reaim_max)
+    converged = passes < iterations or lengths_within(xn, rest, alpha_t, lam, tol)
+    if not converged:
+        return RAW, xn.view(np.complex128), v, passes, converged
+    xr = xn
+    if restore:
+        xr = mk.restore_swing(xn, start.view(np.float64), vf, m, h)[0]
+    if box[0] <= box[1]:  # the level has blocks
+        count, lo_x, hi_x, lo_y, hi_y = mk.movable_bounds(xr, movable)
+        if count > 0:
+            if not (box[0] <= lo_x and hi_x <= box[1] and box[2] <= lo_y and hi_y <= box[3]):
+                return RAW, xn.view(np.complex128), v, passes, converged
+            if idx.shape[0] > 0:
+                touched = contact.push_out_kernel(xr, rad, movable, blocks[0], blocks[1], blocks[2], blocks[3], idx)[1]
+                if touched:
+                    return RAW, xn.view(np.complex128), v, passes, converged
+    vn = mk.projected_velocities(vf, xr, xp, w, h, b_h, damped)
+    return DONE, xr.view(np.complex128), vn.view(np.complex128), passes, converged
+
+
+@kernel
+def end_tensions(z, lam, rest, stiffness, h, compliant):
+    """(anchor end, avatar end) tension of a chain: EA·strain of its end segments when
+    ``compliant`` (never negative), else the end multipliers / h²."""
+    if not compliant:
+        return lam[0] / (h * h), lam[-1] / (h * h)
+    n = rest.shape[0]
+    r0, r1 = rest[0], rest[n - 1]
+    d0 = z[1] - z[0]
+    d1 = z[n] - z[n - 1]
+    s0 = np.hypot(d0.real, d0.imag) - r0
+    s1 = np.hypot(d1.real, d1.imag) - r1
+    # (as Python's max(s, 0.0): a NaN stretch stays NaN)
+    return stiffness * (0.0 if 0.0 > s0 else s0) / r0, stiffness * (0.0 if 0.0 > s1 else s1) / r1
