@@ -150,3 +150,35 @@ def test_jobs_share_out_costliest_first_to_the_least_loaded_worker():
     assert warm.jobs_for(["rigid"], explicit=True) == ["chain projection", "chain motion"]  # (springs only)
     with pytest.raises(ValueError, match="unknown rope type 'elastic'"):
         warm.jobs_for(["elastic"])
+
+
+def test_a_changed_kernel_source_anywhere_recompiles_instead_of_loading_stale_code(tmp_path):
+    # numba checks a cached kernel against its own file only; its machine code holds the kernels
+    # it calls from other files, so the cache is stamped with every kernel source (jit.SOURCES)
+    code = textwrap.dedent("""
+        import json, sys
+        from rope_sim.core import jit
+        if sys.argv[1] != "same":
+            jit.SOURCES = sys.argv[1]  # as if another kernel file had been edited
+        import numpy as np
+        from rope_sim.core.ropes import linalg_kernels as lk
+        lk.max_abs(np.ones(3), 0, 3, 1)
+        print(json.dumps(jit.cache_stats()["rope_sim.core.ropes.linalg_kernels.max_abs"]))
+    """)
+    assert _python(code, tmp_path, "same") == [0, 1]  # (hits, misses): compiled into the empty cache
+    assert _python(code, tmp_path, "same") == [1, 0]  # loaded
+    assert _python(code, tmp_path, "edited") == [0, 1]  # another source digest: compiled again
+    assert _python(code, tmp_path, "edited") == [1, 0]
+
+
+def test_the_source_digest_covers_the_files_that_define_kernels_only(tmp_path):
+    (tmp_path / "ropes").mkdir()
+    kern = tmp_path / "ropes" / "k.py"
+    kern.write_text("@kernel\ndef f(x):\n    return x\n")
+    plain = tmp_path / "plain.py"
+    plain.write_text("X = 1\n")
+    before = jit.kernel_sources_digest(tmp_path)
+    plain.write_text("X = 2\n")
+    assert jit.kernel_sources_digest(tmp_path) == before
+    kern.write_text("@kernel\ndef f(x):\n    return x + 1\n")
+    assert jit.kernel_sources_digest(tmp_path) != before

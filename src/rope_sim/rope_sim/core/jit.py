@@ -9,6 +9,10 @@ solver and not two kept in step by hand.
 Compiled code is cached (``cache=True``): numba writes it beside the source in ``__pycache__``,
 or, when the install is read-only, in a user cache directory (numba's own fallback;
 ``NUMBA_CACHE_DIR`` overrides both). numba ships manylinux wheels, so no compiler is needed.
+numba checks a cached kernel against its own file only, yet the machine code of a kernel holds
+the kernels it calls, which may live in other files: so each kernel's cache entry is also stamped
+with a digest of every kernel source file (``SOURCES``), and any change to a kernel recompiles
+every kernel that may have inlined it instead of loading stale code.
 
 A kernel called from another kernel is specialized on its arguments' types, never on their
 values: a constant argument (``max_abs(r, 0, n, 1)``) would otherwise compile a specialization of
@@ -17,9 +21,11 @@ for a second time.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import threading
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Callable, TypeVar
 
 F = TypeVar("F", bound=Callable)
@@ -28,6 +34,19 @@ ENABLED = os.environ.get("ROPE_SIM_JIT", "1").strip().lower() not in ("0", "fals
 
 KERNELS: list = []  # every kernel made so far (numba dispatchers, or the plain functions)
 _LOCAL = threading.local()  # .cache_only: this thread may load kernels from the cache, not compile
+
+
+def kernel_sources_digest(root: Path = Path(__file__).parent) -> str:
+    """A digest of the files under ``root`` (the core package) that define kernels."""
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_bytes()
+        if b"@kernel" in text:
+            h.update(path.relative_to(root).as_posix().encode() + b"\0" + text)
+    return h.hexdigest()[:16]
+
+
+SOURCES = kernel_sources_digest() if ENABLED else ""
 
 
 class NotCached(RuntimeError):
@@ -59,9 +78,17 @@ def kernel(fn: F) -> F:
     options = {"nopython": True, "nogil": True, "boundscheck": None}  # numba.njit(nogil=True)'s
     compiled = Kernel(py_func=fn, locals={}, targetoptions=options)
     compiled.enable_caching()
+    _stamp_with_sources(compiled)
     _refuse_in_cache_only(compiled)
     KERNELS.append(compiled)
     return compiled
+
+
+def _stamp_with_sources(dispatcher) -> None:
+    """Make the kernel's cache index valid only for these kernel sources (module docstring):
+    numba stores the stamp in the index and treats an index with another stamp as empty."""
+    cache_file = dispatcher._cache._cache_file
+    cache_file._source_stamp = (cache_file._source_stamp, SOURCES)
 
 
 def _refuse_in_cache_only(dispatcher) -> None:
