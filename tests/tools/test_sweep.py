@@ -15,6 +15,7 @@ import pytest
 from rope_sim.sweep import SpecError, execute, load_spec, run_all, run_tasks
 from rope_sim.sweep import spec as spec_mod
 from rope_sim.sweep.table import physics_columns
+from sweep_tasks import die_once, stuck_at_1
 
 REPO = Path(__file__).resolve().parents[2]
 PY = sys.executable
@@ -216,15 +217,6 @@ def square_or_fail(x):
     return x * x
 
 
-def die_once(arg):
-    """Kills its own worker process the first time it sees ``marker``."""
-    x, marker = arg
-    if x == 2 and not os.path.exists(marker):
-        open(marker, "w").close()
-        os._exit(1)
-    return x + 100
-
-
 def always_die(x):
     if x == 1:
         os._exit(1)
@@ -240,7 +232,7 @@ def test_generic_tasks_failures_and_lost_workers(tmp_path, monkeypatch, method):
     assert [o.value for o in outs if o.ok] == [0, 1, 4, 16, 25]
     assert not outs[3].ok and outs[3].error == "exception: ValueError: three"
     marker = str(tmp_path / "died")
-    outs = run_all(die_once, [(x, marker) for x in range(12)], workers=2, progress=False)
+    outs = run_all(die_once, [(x, marker, 2) for x in range(12)], workers=2, progress=False)
     assert all(o.ok for o in outs) and [o.value for o in outs] == [100 + x for x in range(12)]
     assert os.path.exists(marker)  # its worker died; it ran again
     # only the run the worker died under counts as lost, not the next one it held
@@ -304,19 +296,11 @@ def test_dask_chunks_cover_every_run_in_order_and_shrink_to_single_runs():
     assert max(len(c) for c in chunks(1000, 2)) == MAX_CHUNK  # a big sweep does batch its runs
 
 
-def stuck(x):
-    """Ignores its timer signal, as a run stuck in compiled code would."""
-    if x == 1:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
-        time.sleep(60)
-    return x
-
-
 def test_a_run_that_ignores_its_time_limit_is_killed(monkeypatch):
     from rope_sim.sweep import pool
 
     monkeypatch.setattr(pool, "KILL_GRACE", 0.5)
-    outs = run_all(stuck, range(3), workers=2, progress=False, time_limit=0.3)
+    outs = run_all(stuck_at_1, range(3), workers=2, progress=False, time_limit=0.3)
     assert [o.ok for o in outs] == [True, False, True]
     assert outs[1].error.startswith("time limit: killed")
 

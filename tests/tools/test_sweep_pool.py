@@ -10,6 +10,7 @@ import time
 import pytest
 
 from rope_sim.sweep import pool
+from sweep_tasks import die_once, stuck_at_1
 
 PY = sys.executable
 
@@ -55,17 +56,9 @@ def test_a_run_held_behind_a_long_one_gets_its_own_time_limit(monkeypatch):
     assert [o.value for _, o in sorted(got, key=lambda g: g[0])] == [0, 1, 2, 3]
 
 
-def stuck_at(x):
-    """Ignores its timer signal when x == 1, as a run stuck in compiled code would."""
-    if x == 1:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
-        time.sleep(60)
-    return x
-
-
 def test_a_stuck_run_is_killed_and_the_run_held_behind_it_runs_once(monkeypatch):
     monkeypatch.setattr(pool, "KILL_GRACE", 0.3)
-    got = list(pool.run_pool(stuck_at, range(6), 1, 0.3, method="fork"))
+    got = list(pool.run_pool(stuck_at_1, range(6), 1, 0.3, method="fork"))
     assert sorted(i for i, _ in got) == list(range(6))  # every run once: none lost, none twice
     outs = dict(got)
     assert outs[1].error.startswith("time limit: killed") and not outs[1].ok
@@ -73,18 +66,10 @@ def test_a_stuck_run_is_killed_and_the_run_held_behind_it_runs_once(monkeypatch)
     assert all(o.lost == 0 for o in outs.values())  # a killed run is not a lost worker
 
 
-def die_once_at_1(arg):
-    x, marker = arg
-    if x == 1 and not os.path.exists(marker):
-        open(marker, "w").close()
-        os._exit(1)
-    return x + 100
-
-
 def test_the_run_held_behind_a_dying_one_goes_back_to_the_queue_and_runs_once(tmp_path):
     # one worker: it holds runs 0 and 1, then 1 and 2; it dies under 1
-    items = [(x, str(tmp_path / "died")) for x in range(6)]
-    got = list(pool.run_pool(die_once_at_1, items, 1, None, method="fork"))
+    items = [(x, str(tmp_path / "died"), 1) for x in range(6)]
+    got = list(pool.run_pool(die_once, items, 1, None, method="fork"))
     assert sorted(i for i, _ in got) == list(range(6))  # each run yielded once
     outs = dict(got)
     assert all(outs[i].ok and outs[i].value == 100 + i for i in range(6))
@@ -176,15 +161,6 @@ def test_a_result_that_cannot_be_sent_back_fails_alone_and_in_order():
 
 
 # --- Dask: a chunk Dask gives up on ----------------------------------------------------------
-def die_once_anywhere(arg):
-    """Kills its own worker process the first time it sees ``marker`` (a file, so any process)."""
-    x, marker = arg
-    if x == 2 and not os.path.exists(marker):
-        open(marker, "w").close()
-        os._exit(1)
-    return x + 100
-
-
 def test_dask_a_chunk_killed_with_its_worker_is_sent_again_run_by_run(tmp_path, monkeypatch):
     from rope_sim.sweep.cluster import LoopbackCluster
     from rope_sim.sweep.dask_backend import chunks, run_dask
@@ -193,12 +169,11 @@ def test_dask_a_chunk_killed_with_its_worker_is_sent_again_run_by_run(tmp_path, 
     # Dask gives up on a task the first time its worker dies under it (the default is the
     # fourth): the runs that shared the killer's chunk must still run, not come back as lost
     monkeypatch.setenv("DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES", "0")
-    here = os.path.dirname(os.path.abspath(__file__))  # the workers import this module for the task
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([here, os.environ.get("PYTHONPATH", "")]))
-    assert die_once_anywhere.__module__ == "test_sweep_pool"
+    tests = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the workers import sweep_tasks
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")]))
     marker = str(tmp_path / "died")
     with LoopbackCluster(1) as cluster:
-        got = list(run_dask(die_once_anywhere, [(x, marker) for x in range(16)], cluster.address, None))
+        got = list(run_dask(die_once, [(x, marker, 2) for x in range(16)], cluster.address, None))
     assert os.path.exists(marker)  # the worker did die under run 2
     assert sorted(i for i, _ in got) == list(range(16))  # each run once
     assert all(o.ok for _, o in got), [(i, o.error) for i, o in got if not o.ok]
