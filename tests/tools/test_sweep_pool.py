@@ -38,6 +38,28 @@ def test_big_items_with_big_results_do_not_hang_the_pool(method):
     assert proc.returncode == 0 and "all six" in out, err
 
 
+def test_a_big_run_waiting_for_a_free_worker_is_pickled_once(monkeypatch):
+    dumps = pool.ForkingPickler.dumps
+    pickled = []
+
+    def counting(obj, *args, **kw):
+        if isinstance(obj, tuple) and len(obj) == 4 and obj[1] is nap_len:  # a run's message
+            pickled.append(obj[0])
+        return dumps(obj, *args, **kw)
+
+    monkeypatch.setattr(pool.ForkingPickler, "dumps", counting)
+    items = [(0.05, bytes(pool.AHEAD_BYTES + 1))] * 6  # too big to go ahead: each waits at the head
+    got = list(pool.run_pool(nap_len, items, 2, None, method="fork"))
+    assert sorted(i for i, _ in got) == list(range(6)) and all(o.ok for _, o in got)
+    assert sorted(pickled) == list(range(6))  # once each, however often the head was looked at
+
+
+def nap_len(x):
+    s, data = x
+    time.sleep(s)
+    return len(data)
+
+
 def nap(x):
     """Item (seconds, value): sleeps, then returns the value."""
     s, v = x

@@ -139,12 +139,13 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
     todo = collections.deque(range(len(items)))
     lost = [0] * len(items)
     start_failures = 0
+    messages: dict[int, bytes] = {}
     pool: list[_Worker] = []
     for _ in range(max(1, min(workers, len(items)))):
         pool.append(_Worker(ctx, pool))
     try:
         while todo or any(w.held for w in pool):
-            _assign(pool, todo, fn, items, time_limit)
+            _assign(pool, todo, fn, items, time_limit, messages)
             listen = [w.conn for w in pool if w.held or not w.ready]
             ready = set(wait(listen + [w.proc.sentinel for w in pool], timeout=1.0))
             done = []
@@ -187,7 +188,7 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
                     else:
                         todo.appendleft(i)
             # the workers get their next runs before the caller handles (writes) the results
-            _assign(pool, todo, fn, items, time_limit)
+            _assign(pool, todo, fn, items, time_limit, messages)
             yield from done
     finally:
         for w in pool:
@@ -197,21 +198,26 @@ def run_pool(fn: Callable, items: Sequence, workers: int, time_limit: float | No
             w.kill()
 
 
-def _assign(pool, todo, fn, items, time_limit) -> None:
+def _assign(pool, todo, fn, items, time_limit, messages: dict) -> None:
     """Every ready worker its current run first, then its next one; no next runs once the queue
     is down to a run per worker, so that none is left waiting behind another at the end, nor
-    runs too big to go ahead (the module's docstring)."""
+    runs too big to go ahead (the module's docstring). ``messages``: runs pickled but not sent
+    yet (a big one waiting at the queue's head is pickled once, not at every look)."""
     for depth in range(1, PREFETCH + 1):
         for w in pool:
             if not todo or (depth > 1 and len(todo) <= len(pool)):
                 return
             if w.ready and len(w.held) < depth:
                 i = todo[0]
-                message = bytes(ForkingPickler.dumps((i, fn, items[i], time_limit)))
+                message = messages.get(i)
+                if message is None:
+                    message = messages[i] = bytes(ForkingPickler.dumps((i, fn, items[i], time_limit)))
                 if w.held and len(message) > AHEAD_BYTES:
                     return  # the queue's head waits for a worker to be free
                 todo.popleft()
-                if not w.give(i, message):
+                if w.give(i, message):
+                    del messages[i]
+                else:
                     todo.appendleft(i)  # its death is seen by the caller's loop
 
 
