@@ -54,11 +54,13 @@ def recorded():
     """Kernel inputs from a few seconds of real scenes: {kernel name: [args, ...]}."""
     def scenes_run(frames_scale=1.0):
         fine = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
-        for world in (scenes.pendulum("spring"), scenes.hanging("rigid"), scenes.peg_pendulum("straight"),
-                      scenes.peg_pendulum("spring"), fine):
+        # (frames: the chain over the peg touches it from frame 115 on, which runs the contact rounds)
+        for world, frames in ((scenes.pendulum("spring"), 90), (scenes.hanging("rigid"), 90),
+                              (scenes.peg_pendulum("straight"), 240), (scenes.peg_pendulum("spring"), 150),
+                              (fine, 90)):
             if world.rope.kind == "straight":  # the straight rope through the kernels too
                 world.rope.ctx.options = RopeOptions(pinned_fast_path=False)
-            world.step(max(1, int(frames_scale * (240 if world.rope.kind == "straight" else 90))))
+            world.step(max(1, int(frames_scale * frames)))
 
     # Every kernel these scenes call is compiled before the recorders replace the module globals
     # that kernels call (numba binds a callee when it compiles its caller; a recorder is plain
@@ -69,11 +71,12 @@ def recorded():
     scenes_run(0.1)
     mp = pytest.MonkeyPatch()
     calls = {name: [] for name in ("gauss_newton", "closest", "project", "damp", "restore_swing", "push_out",
-                                   "chain_substep")}
+                                   "chain_substep", "contact_rounds")}
     # The chain rope's substep runs as one kernel calling the others; its own source run as Python
     # calls them through their modules, so the recorders below see their inputs too.
     mp.setattr(stk, "chain_substep", jit.python_version(stk.chain_substep))
     _record(mp, stk, "chain_substep", calls["chain_substep"])
+    _record(mp, stk, "contact_rounds", calls["contact_rounds"], every=3)  # (a chain over a peg)
     for module, name in ((ck, "gauss_newton"), (sk, "project"), (mk, "damp"), (mk, "restore_swing")):
         _record(mp, module, name, calls[name])
     _record(mp, sk, "closest", calls["closest"], every=1)  # (after a wrap: rare)
@@ -107,11 +110,11 @@ def _same(a, b, scale=1.0):
 
 
 @pytest.mark.parametrize("name", ["gauss_newton", "closest", "project", "damp", "restore_swing", "push_out",
-                                  "chain_substep"])
+                                  "chain_substep", "contact_rounds"])
 def test_each_kernel_matches_its_python_source_on_recorded_inputs(recorded, name):
     k = {"gauss_newton": ck.gauss_newton, "closest": sk.closest, "project": sk.project, "damp": mk.damp,
          "restore_swing": mk.restore_swing, "push_out": contact.push_out_kernel,
-         "chain_substep": stk.chain_substep}[name]
+         "chain_substep": stk.chain_substep, "contact_rounds": stk.contact_rounds}[name]
     for args in recorded[name]:
         a1, a2 = [_copy(x) for x in args], [_copy(x) for x in args]
         got = k(*a1)

@@ -111,6 +111,7 @@ class ChainRope(Rope):
         self._damp_rest: np.ndarray | None = None
         self._damp_h = np.zeros(0)
         self._masses: tuple = (None, np.zeros(0))  # (inverse masses they were made from, masses)
+        self._summary_of: tuple = (None, None, None)  # (x, v, their state_summary)
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -271,13 +272,17 @@ class ChainRope(Rope):
             cand = blocks.candidates(len(x), self._radii, self._movable) or _UNKNOWN_CANDIDATES
         damped = self.compliant and self._damping > 0.0
         b_h = self._damping_h(h) if damped else _NO_DAMPING
-        status, xn, vn, passes, converged = substep_kernels.chain_substep(
+        status, xn, vn, passes, converged, first, unsettled = substep_kernels.chain_substep(
             x, v, g, h, w, self.rest, alpha_t, lam, iterations, TOLERANCE * self.spacing, exact, share,
             chain_solver.REAIM_MAX_PASSES, restore, self._point_masses(w) if restore else _NO_DAMPING, self._x,
-            cand[1], self._movable, _rows(blocks), cand[0], cand[3], b_h, damped)
+            cand[1], self._movable, _rows(blocks), cand[0], cand[3], b_h, damped, CONTACT_ROUNDS,
+            chain_solver.GAUSS_NEWTON_PASSES, HARD_GN_PASSES)
         if status == substep_kernels.DONE:
-            self.passes, self._converged = passes, True
+            self.passes, self._converged = first, True
             self._count_first_round(share, iterations, exact)
+            self.passes, self._converged = passes, converged  # (the last contact round's, if any)
+            if unsettled:
+                self._calm = 0
             return status, xn, vn, lam
         return status, xn, lam, passes, converged
 
@@ -411,7 +416,7 @@ class ChainRope(Rope):
         """Enough substeps that no point moves more than MAX_SPACINGS_PER_SUBSTEP spacings in one:
         past that the projection's start is so far from its answer that Newton stalls (a fast,
         fine chain at a low frame rate)."""
-        speed = chain_solver.state_summary(self._x, self._v)[6] if self._v.size else 0.0
+        speed = self._summary()[6] if self._v.size else 0.0
         need = speed * dt / (MAX_SPACINGS_PER_SUBSTEP * self.spacing)
         return int(min(math.ceil(need), MAX_SUBSTEPS)) if need > 1.0 else 1
 
@@ -477,7 +482,7 @@ class ChainRope(Rope):
 
     # --- state ------------------------------------------------------------------------
     def points(self) -> np.ndarray:
-        x = np.column_stack((self._x.real, self._x.imag))
+        x = self._x.view(np.float64).reshape(-1, 2).copy()
         x[0] = self.anchor.world()
         av = self.ctx.avatar.position
         x[-1] = (av.x, av.y)
@@ -496,11 +501,12 @@ class ChainRope(Rope):
     @property
     def length(self) -> float:
         """Length along the points as the last substep left them (the base class asks pymunk)."""
-        return float(np.abs(np.diff(self._x)).sum())
+        x = self._x
+        return float(np.abs(x[1:] - x[:-1]).sum())  # (np.diff's checks cost more than the sum)
 
     def fault(self) -> str | None:
         # Rope.fault's checks on the arrays this rope keeps anyway: every frame, so in one pass
-        finite, lo_x, hi_x, lo_y, hi_y, length, vmax = chain_solver.state_summary(self._x, self._v)
+        finite, lo_x, hi_x, lo_y, hi_y, length, vmax = self._summary()
         if not finite:
             return "non-finite rope state"
         x0, y0, x1, y1 = self.ctx.bounds
@@ -511,6 +517,14 @@ class ChainRope(Rope):
         if vmax > 1e3:
             return "rope speed above 1000 m/s (energy spike)"
         return None
+
+    def _summary(self) -> tuple:
+        """chain_solver.state_summary of the state the last substep left, kept while that state is
+        the same arrays (the frame's fault check and the next frame's substep count share it)."""
+        kept = self._summary_of
+        if kept[0] is not self._x or kept[1] is not self._v:
+            kept = self._summary_of = (self._x, self._v, chain_solver.state_summary(self._x, self._v))
+        return kept[2]
 
     @property
     def body_count(self) -> int:

@@ -46,7 +46,7 @@ def _chain_projection() -> None:
         substep_kernels.chain_substep(z, z * 0.1, z * 0.0, 1 / 240, w, np.full(3, 0.7), np.full(3, 1e-3),
                                       np.zeros(3), 3, 1e-9, 0.0, 2, chain_solver.REAIM_MAX_PASSES, damped, m, z,
                                       np.full(4, 0.05), movable, blocks, np.zeros(1, dtype=np.int64),
-                                      np.array([-9.0, 9.0, -9.0, 9.0]), np.full(3, 0.01), damped)
+                                      np.array([-9.0, 9.0, -9.0, 9.0]), np.full(3, 0.01), damped, 3, 12, 4)
 
 
 def _chain_motion() -> None:
