@@ -112,6 +112,7 @@ class ChainRope(Rope):
         self._damp_h = np.zeros(0)
         self._masses: tuple = (None, np.zeros(0))  # (inverse masses they were made from, masses)
         self._summary_of: tuple = (None, None, None)  # (x, v, their state_summary)
+        self._rest_sum: tuple = (None, 0.0)  # (rest, its sum)
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -180,7 +181,7 @@ class ChainRope(Rope):
     def pre_substep(self, h: float) -> None:
         d = self._reel_share()  # (adds or removes points: before pymunk steps them)
         if d is not None:
-            self._set_rest(float(self.rest.sum()) + d)
+            self._set_rest(self._rest_total() + d)
         if self._dynamic_anchor:
             va = self.anchor.velocity()
             self._anchor_v0 = complex(va[0], va[1])
@@ -438,13 +439,21 @@ class ChainRope(Rope):
     # --- control --------------------------------------------------------------------
     @property
     def rest_length(self) -> float:
-        return float(self.rest.sum()) + self._reel_pending
+        return self._rest_total() + self._reel_pending
+
+    def _rest_total(self) -> float:
+        """The rest lengths' sum, kept while the rope keeps the same array (it is replaced, never
+        changed in place)."""
+        kept = self._rest_sum
+        if kept[0] is not self.rest:
+            kept = self._rest_sum = (self.rest, float(self.rest.sum()))
+        return kept[1]
 
     def _reel_amount(self, length: float) -> float:
-        return float(length) - float(self.rest.sum())
+        return float(length) - self._rest_total()
 
     def _set_rest(self, length: float) -> None:
-        delta = length - self.rest.sum()
+        delta = length - self._rest_total()
         if delta == 0.0:
             return
         self.rest_memo.clear()

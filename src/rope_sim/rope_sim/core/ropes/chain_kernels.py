@@ -57,6 +57,18 @@ def add_multipliers(lam, dlam, unilateral):
 
 
 @kernel
+def length_residual(z, target, length, nx, ny, r):
+    """Lengths and directions of ``z`` (``directions``), the residual r = length − target per
+    segment, and Σ r²."""
+    directions(z, length, nx, ny)
+    ss = 0.0
+    for s in range(r.shape[0]):
+        r[s] = length[s] - target[s]
+        ss += r[s] * r[s]
+    return ss
+
+
+@kernel
 def gauss_newton(z_pred, w, rest, alpha_t, lam, iterations, tol, exact, gn_passes, reaim_max):
     """A two-sided chain's closest-point projection (chain_solver._gauss_newton). Returns
     (positions, passes)."""
@@ -75,11 +87,7 @@ def gauss_newton(z_pred, w, rest, alpha_t, lam, iterations, tol, exact, gn_passe
     length, nx, ny = np.empty(n), np.empty(n), np.empty(n)
     r, dd, off, dlam = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     for passes in range(iterations):
-        directions(z, length, nx, ny)
-        ss = 0.0
-        for s in range(n):
-            r[s] = length[s] - target[s]
-            ss += r[s] * r[s]
+        ss = length_residual(z, target, length, nx, ny, r)
         if ss < tol2:
             if reaims == 0 or passes > reaim_max:
                 return z, passes
@@ -87,11 +95,7 @@ def gauss_newton(z_pred, w, rest, alpha_t, lam, iterations, tol, exact, gn_passe
             reaims -= 1
             z[:] = z_pred
             move_nodes(z, w, nx, ny, lam)
-            directions(z, length, nx, ny)
-            ss = 0.0
-            for s in range(n):
-                r[s] = length[s] - target[s]
-                ss += r[s] * r[s]
+            ss = length_residual(z, target, length, nx, ny, r)
             if ss < tol2:
                 return z, passes
         if passes == switch:
