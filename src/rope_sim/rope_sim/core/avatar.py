@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk import ffi as _ffi
+from pymunk._chipmunk import lib as _cp
 
 from .ropes.base import CAT_AVATAR, CAT_LEVEL, CAT_OBJECT
 
@@ -51,6 +53,8 @@ class Avatar:
         self.shape.elasticity = 0.0
         self.shape.filter = pymunk.ShapeFilter(categories=CAT_AVATAR, mask=CAT_LEVEL | CAT_OBJECT)
         space.add(self.body, self.shape)
+        self._cp_shape = self.shape._shape
+        self._shape_a, self._shape_b = _ffi.new("cpShape *[1]"), _ffi.new("cpShape *[1]")
         self.facing = 1
         self.on_ground = False
         self._ground_velocity = np.zeros(2)  # surface velocity under the feet (moving platforms, conveyors)
@@ -73,16 +77,21 @@ class Avatar:
     def update_contacts(self) -> None:
         """Find out whether the avatar stands on something (and how fast that moves)."""
         found = []
+        mine_p, a_p, b_p = self._cp_shape, self._shape_a, self._shape_b
 
+        # (pymunk's arb.normal and arb.shapes build new wrappers for both shapes on every read:
+        # the arbiter's native calls give the same numbers, and only a ground contact's other
+        # shape is wrapped)
         def visit(arb: pymunk.Arbiter) -> None:
-            ny = arb.normal.y
-            first, second = arb.shapes  # (each access builds new wrappers: read once)
+            cp_arb = arb._arbiter
+            ny = _cp.cpArbiterGetNormal(cp_arb).y
+            _cp.cpArbiterGetShapes(cp_arb, a_p, b_p)
             # The normal points from shapes[0] to shapes[1]; make it point from the avatar outwards.
-            mine = first is self.shape
+            mine = a_p[0] == mine_p
             if not mine:
                 ny = -ny
             if ny < -GROUND_NORMAL_Y:
-                found.append(second if mine else first)
+                found.append(pymunk.Shape._from_cp_shape(b_p[0] if mine else a_p[0]))
 
         self.body.each_arbiter(visit)
         self.on_ground = bool(found)
