@@ -41,10 +41,12 @@ class Anchor:
     # where a point on a static body is: the level's static body never moves, so pymunk is
     # asked once (the straight rope asks for its fixed points several times a substep)
     _fixed: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+    _xy: tuple[float, float] | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if self.body.body_type == pymunk.Body.STATIC:
             self._fixed = self._ask_pymunk()
+            self._xy = (float(self._fixed[0]), float(self._fixed[1]))
 
     @staticmethod
     def at(body: pymunk.Body, world_point) -> "Anchor":
@@ -55,6 +57,13 @@ class Anchor:
         if self._fixed is not None:
             return self._fixed.copy()
         return self._ask_pymunk()
+
+    def xy(self) -> tuple[float, float]:
+        """``world()`` as two floats (no array: the straight rope's substep works on floats)."""
+        if self._xy is not None:
+            return self._xy
+        p = self.body.local_to_world(self.local)
+        return (p.x, p.y)
 
     def _ask_pymunk(self) -> np.ndarray:
         p = self.body.local_to_world(self.local)

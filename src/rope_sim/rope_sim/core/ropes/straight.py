@@ -60,6 +60,7 @@ import pymunk
 
 from . import chain_solver
 from .base import SOLID_MASK, Anchor, Rope, RopeContext
+from .body_io import get_mass, get_position, get_velocity, set_position, set_velocity
 from .coupling import inverse_moment, is_dynamic
 from .projection import (SHAKE_MIN_COS, damp_general, project_general, project_grounded,
                          project_pinned, rigids)
@@ -99,9 +100,9 @@ class StraightRope(Rope):
         self._stiffness = float(params["rope.stiffness"])
         self._damping = float(params["rope.damping"])
         av = ctx.avatar.position
-        self._a0 = np.array((av.x, av.y))
+        self._a0 = (av.x, av.y)  # the avatar at the end of the last substep (floats: see post_substep)
         self._v_start = None
-        self._start: np.ndarray | None = None  # avatar at the start of the substep, for SHAKE
+        self._start: tuple | None = None  # avatar at the start of the substep, for SHAKE
         self._corners = CornerFinder(ctx.space, ctx.corners)
         self.anchor_force = 0.0
         self.wraps = 0
@@ -143,6 +144,9 @@ class StraightRope(Rope):
     def _last_point(self) -> np.ndarray:
         return self.pivots[-1].anchor.world() if self.pivots else self.anchor.world()
 
+    def _last_xy(self) -> tuple[float, float]:
+        return self.pivots[-1].anchor.xy() if self.pivots else self.anchor.xy()
+
     def _last_anchor(self) -> Anchor:
         return self.pivots[-1].anchor if self.pivots else self.anchor
 
@@ -153,19 +157,20 @@ class StraightRope(Rope):
             self._fixed_ref = self._fixed_length()
 
     # --- wrapping (geometry in wrap.py) -----------------------------------------------
-    def _sweep(self, a0: np.ndarray, a1: np.ndarray) -> None:
+    def _sweep(self, a0x: float, a0y: float, a1x: float, a1y: float) -> None:
         """Wrap every corner the moving segment swept over going from a0 to a1."""
         for _ in range(MAX_WRAPS):
-            p = self._last_point()
+            px, py = self._last_xy()
             exclude = self.pivots[-1].corner if self.pivots else -1
-            hit = self._corners.first(p, a0, a1, exclude)
+            hit = self._corners.first(px, py, a0x, a0y, a1x, a1y, exclude)
             if hit is None:
                 return
             idx, c, s = hit
+            p = np.array((px, py))
             q = self._corners.pivot_point(idx, p, c, s)
-            rest_from = sweep_rest(p, c, a0, a1)
+            rest_from = sweep_rest(p, c, np.array((a0x, a0y)), np.array((a1x, a1y)))
             self._add_pivot(q, idx, s)
-            a0 = rest_from
+            a0x, a0y = float(rest_from[0]), float(rest_from[1])
 
     def _add_pivot(self, q: np.ndarray, corner: int, sign: int, body: pymunk.Body | None = None) -> None:
         p = self._last_point()
@@ -176,30 +181,31 @@ class StraightRope(Rope):
         self.wraps += 1
         self.ctx.emit("wrap", point=[float(q[0]), float(q[1])])
 
-    def _unwrap(self, a: np.ndarray) -> None:
+    def _unwrap(self, ax: float, ay: float) -> None:
         for _ in range(MAX_WRAPS):
             if not self.pivots:
                 return
             pv = self.pivots[-1]
-            q = pv.anchor.world()
-            prev = self.pivots[-2].anchor.world() if len(self.pivots) > 1 else self.anchor.world()
-            freed = unwound_length(prev, q, a, pv.sign)
+            qx, qy = pv.anchor.xy()
+            px, py = self.pivots[-2].anchor.xy() if len(self.pivots) > 1 else self.anchor.xy()
+            freed = unwound_length(px, py, qx, qy, ax, ay, pv.sign)
             if freed is None:
                 return
             self.pivots.pop()
             self._last_rest += freed
             self._fixed_changed()
             self.unwraps += 1
-            self.ctx.emit("unwrap", point=[float(q[0]), float(q[1])])
+            self.ctx.emit("unwrap", point=[qx, qy])
             # Straightening swept the triangle (prev, q, a): wrap anything it passed over.
-            self._sweep(q, a)
+            self._sweep(qx, qy, ax, ay)
 
-    def _wrap_boxes(self, a: np.ndarray) -> None:
+    def _wrap_boxes(self, ax: float, ay: float) -> None:
         """Bend the moving segment round any moving box it crosses (see the module docstring)."""
         objs = self._objects
         if objs is None or not objs.boxes:
             return
         bodies, corners = objs.box_geometry()
+        a = np.array((ax, ay))
         for _ in range(MAX_BOX_WRAPS):
             hit = box_pivot(self._last_point(), a, corners)
             if hit is None:
@@ -209,7 +215,7 @@ class StraightRope(Rope):
 
     # --- stepping -------------------------------------------------------------------
     def pre_substep(self, h: float) -> None:
-        v = self.ctx.avatar.velocity
+        v = get_velocity(self.ctx.avatar._body)
         self._v_start = (v.x, v.y)  # after the avatar's control, as space.step will see it
         if self._moving:
             seen = []
@@ -220,58 +226,76 @@ class StraightRope(Rope):
             self._body_v0 = seen
 
     def post_substep(self, h: float) -> None:
-        av = self.ctx.avatar
-        pos = av.position  # (each read of a pymunk property builds a new Vec2d: read once)
-        a1 = np.array((pos.x, pos.y))
+        # The avatar's state as floats, through body_io: pymunk's properties cost more than the
+        # rest of a common substep's arithmetic. Points are (x, y) floats on this path.
+        handle = self.ctx.avatar._body
+        pos, vel = get_position(handle), get_velocity(handle)
+        ax, ay = pos.x, pos.y
+        v1 = complex(vel.x, vel.y)
         # Chipmunk moves positions with the velocity from before the step and adds gravity and
         # contact impulses to the velocity after. The projection needs the position predicted
         # with the new velocity (symplectic Euler, as position-based dynamics assumes);
         # otherwise a damped rope at rest keeps a ghost stretch rate of g·h and the damper
         # carries part of the load.
-        if self._v_start is not None:
-            v1 = av.velocity
-            a1 = a1 + h * (np.array((v1.x, v1.y)) - self._v_start)
+        v0 = self._v_start
+        if v0 is not None:
+            ax += h * (vel.x - v0[0])
+            ay += h * (vel.y - v0[1])
             self._v_start = None
         if self._moving:
             self._follow_bodies(h)
-        last_before = self._last_anchor()
-        self._sweep(self._a0.copy(), a1)
-        self._unwrap(a1)
-        self._wrap_boxes(a1)
-        d = self._reel_share()
-        if d is not None:
-            self._last_rest = max(self._last_rest + d, MIN_LAST)
+        pivots = self.pivots
+        last_before = pivots[-1] if pivots else None
+        a0 = self._a0
+        self._sweep(a0[0], a0[1], ax, ay)
+        if pivots:
+            self._unwrap(ax, ay)
+        if self._objects is not None:
+            self._wrap_boxes(ax, ay)
+        if self._reel_steps > 0:
+            self._last_rest = max(self._last_rest + self._reel_share(), MIN_LAST)
         # SHAKE needs the segment's direction at the start of the substep: not known once the
         # segment starts at a new pivot (a wrap or unwrap this substep): closest point then
-        self._start = self._a0 if self._last_anchor() is last_before else None
-        lam = np.zeros(1)
-        self._project(h, a1, lam, damp=True)
-        self._contact_rounds(h, lam)
+        self._start = a0 if (pivots[-1] if pivots else None) is last_before else None
+        # the multiplier, in place: a list on the scalar paths, the numpy solver's array on its own
+        fast = self.ctx.options.pinned_fast_path
+        lam = [0.0] if fast else np.zeros(1)
+        if fast and not self._moving:
+            qx, qy = pivots[-1].anchor.xy() if pivots else self.anchor.xy()
+            self._project_static(h, complex(qx, qy), complex(ax, ay), lam, True, v1)
+        else:
+            self._project(h, ax, ay, lam, damp=True)
+        pos = get_position(handle)
+        ax, ay = pos.x, pos.y
+        c = self._clear  # (_near_blocks' first test: in the air the contact rounds have nothing to do)
+        if c is None or not (c[0] < ax < c[2] and c[1] < ay < c[3]):
+            ax, ay = self._contact_rounds(h, lam)
         # Tension from the final geometry (T = EA·strain of the elastic segment): the multiplier
         # summed over the push-out rounds overstates it when the avatar is wedged against a block.
-        q, av = self._last_point(), self.ctx.avatar.position
-        stretch = math.hypot(av.x - q[0], av.y - q[1]) - self._last_rest - self._reel_pending
+        qx, qy = self._last_xy()
+        stretch = math.hypot(ax - qx, ay - qy) - self._last_rest - self._reel_pending
         self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
         self.anchor_force = self.tension
-        self._a0 = np.array((av.x, av.y))
+        self._a0 = (ax, ay)
 
-    def _contact_rounds(self, h: float, lam: np.ndarray) -> None:
+    def _contact_rounds(self, h: float, lam) -> tuple[float, float]:
         """The projection can pull the avatar into a block it is pressed against (pymunk solved
         the contacts before the rope). Alternate contact push-out and projection a few times;
-        the contact has the last word, so the avatar never stays inside a block."""
+        the contact has the last word, so the avatar never stays inside a block. Returns where
+        the avatar ends."""
+        handle = self.ctx.avatar._body
         for last_round in (False, False, True):
-            before = self._avatar_pos()
-            if not self._push_out():
-                break
-            after = self._avatar_pos()
-            self._sweep(before, after)
-            self._unwrap(after)
+            p = get_position(handle)
+            bx, by = p.x, p.y
+            if not self._push_out(bx, by):
+                return bx, by
+            p = get_position(handle)
+            ax, ay = p.x, p.y
+            self._sweep(bx, by, ax, ay)
+            self._unwrap(ax, ay)
             if not last_round:
-                self._project(h, after, lam, damp=False)
-
-    def _avatar_pos(self) -> np.ndarray:
-        p = self.ctx.avatar.position
-        return np.array((p.x, p.y))
+                self._project(h, ax, ay, lam, damp=False)
+        return ax, ay
 
     def _near_blocks(self, x: float, y: float) -> bool:
         """Whether the avatar centred at (x, y) may overlap a static block (False: it cannot)."""
@@ -300,11 +324,11 @@ class StraightRope(Rope):
         self._clear = (x - free, y - free, x + free, y + free)
         return False
 
-    def _push_out(self) -> bool:
-        """Move the avatar out of static solids it overlaps; drop its velocity into them."""
+    def _push_out(self, x: float, y: float) -> bool:
+        """Move the avatar (centred at x, y) out of static solids it overlaps; drop its velocity
+        into them."""
         av = self.ctx.avatar
-        p = av.position
-        if not self._near_blocks(p.x, p.y):
+        if not self._near_blocks(x, y):
             return False
         slop = self.ctx.space.collision_slop
         moved = False
@@ -341,26 +365,30 @@ class StraightRope(Rope):
         self._fixed_ref = fixed
 
     # --- projection (the solves in projection.py) --------------------------------------
-    def _project(self, h: float, a: np.ndarray, lam: np.ndarray, damp: bool) -> None:
+    def _project(self, h: float, ax: float, ay: float, lam, damp: bool, v: complex | None = None) -> None:
+        """Project the moving segment with the avatar at (ax, ay); ``v``: its velocity, if known."""
         if self._moving:
-            self._project_general(h, a, lam, damp)
+            self._project_general(h, (ax, ay), lam, damp)
         elif self.ctx.options.pinned_fast_path:
-            q = self._last_anchor().world()
-            self._project_static(h, complex(q[0], q[1]), complex(a[0], a[1]), lam, damp)
+            qx, qy = self._last_xy()
+            self._project_static(h, complex(qx, qy), complex(ax, ay), lam, damp, v)
         else:
-            self._project_reference(h, a, lam, damp)
+            self._project_reference(h, (ax, ay), lam, damp)
 
-    def _project_static(self, h: float, q: complex, a: complex, lam: np.ndarray, damp: bool) -> None:
-        """The moving segment from a static point ``q``, in plain Python."""
-        av = self.ctx.avatar
-        w1 = 1.0 / av.mass
-        vel = av.velocity
-        v1 = complex(vel.x, vel.y)
+    def _project_static(self, h: float, q: complex, a: complex, lam, damp: bool, v1: complex | None) -> None:
+        """The moving segment from a static point ``q``, in plain Python and scalar kernels."""
+        handle = self.ctx.avatar._body
+        w1 = 1.0 / get_mass(handle)
+        if v1 is None:
+            vel = get_velocity(handle)
+            v1 = complex(vel.x, vel.y)
         rest = self._last_rest
         alpha_t = rest / self._stiffness / (h * h)
         iterations = int(self.ctx.params()["physics.iterations"])
         tol = 1e-7 * rest
-        grounded = project_grounded((q, a), (0.0, w1), rest, alpha_t, lam, iterations, tol, self.ctx.grip() * h * h)
+        grip_h2 = self.ctx.grip() * h * h
+        grounded = (project_grounded((q, a), (0.0, w1), rest, alpha_t, lam, iterations, tol, grip_h2)
+                    if grip_h2 > 0.0 else None)
         if grounded is not None:
             zn, act, self.passes = grounded
             an, active = complex(zn[1]), bool(act[0])
@@ -376,8 +404,8 @@ class StraightRope(Rope):
             b_h = h * self._damping / rest
             mu = (v1 * n.conjugate()).real / (w1 + 1.0 / b_h)  # chain_solver.damp, one segment
             v1 -= w1 * n * mu
-        av.position = (an.real, an.imag)
-        av.velocity = (v1.real, v1.imag)
+        set_position(handle, (an.real, an.imag))
+        set_velocity(handle, (v1.real, v1.imag))
 
     def _project_reference(self, h: float, a: np.ndarray, lam: np.ndarray, damp: bool) -> None:
         """``_project_static`` by the numpy chain solver, the reference the tests compare it with

@@ -3,8 +3,10 @@
 A sweep looks for the first of the level's convex corners met by the moving segment; its pivot
 goes EPS outside the corner, away from the solid cell. A pivot goes again when the rope has
 swung past it to the unwinding side. A moving box the segment crosses is wrapped round the
-corner that deflects the rope least. Functions of points (numpy (2,) arrays) only, but for the
-corner finder's cache of which diagonals of a corner are solid (a space query, once a corner).
+corner that deflects the rope least. Functions of points only (numpy (2,) arrays; the tests run
+every substep, ``CornerFinder.first`` and ``unwound_length``, take floats), but for the corner
+finder's cache of which diagonals of a corner are solid (a space query, once a corner) and of
+the corners near the last sweep.
 """
 from __future__ import annotations
 
@@ -26,6 +28,8 @@ _TIE = 1e-9  # corners this close in angle count as one direction: the farthest 
 BOX_TOL = 1e-4  # m: a segment must cross a moving box by more than this to wrap it
 BOX_SHRINK = 2e-3  # m: the segment's start is pulled in by this (an anchor lies on a box's face)
 MAX_BOX_WRAPS = 4  # per substep
+NEAR_GROW = 0.25  # m: the corner finder keeps the corners of the sweep's box grown by this
+NEAR_FEW = 8  # of at most this many kept corners it picks a sweep's own; of more the index does
 
 _DIAGONALS = np.array([(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]) / math.sqrt(2.0)
 _SOLID = pymunk.ShapeFilter(mask=SOLID_MASK)
@@ -53,6 +57,8 @@ class CornerFinder:
         self.space = space
         self.index = index
         self._solid_dirs: dict[int, np.ndarray] = {}
+        self._near: tuple | None = None  # (x0, y0, x1, y1, [(corner, x, y), ...]): see _query
+        self._empty: tuple | None = None  # that box (x0, y0, x1, y1) when it holds no corner
         self.sweeps = 0
         self.candidates = 0
 
@@ -95,11 +101,10 @@ class CornerFinder:
         n = math.hypot(*u) or 1.0
         return np.array((s * u[1], -s * u[0])) / n  # perpendicular, outer side
 
-    def first(self, p: np.ndarray, a0: np.ndarray, a1: np.ndarray, exclude: int):
+    def first(self, px: float, py: float, a0x: float, a0y: float, a1x: float, a1y: float, exclude: int):
         """The first corner by angle from p->a0 inside the swept triangle (p, a0, a1), as
-        (corner index, corner, winding sign), or None."""
-        # Python floats: numpy's scalars cost more than this arithmetic (same IEEE results)
-        px, py, a0x, a0y, a1x, a1y = float(p[0]), float(p[1]), float(a0[0]), float(a0[1]), float(a1[0]), float(a1[1])
+        (corner index, corner, winding sign), or None. Points as floats: numpy's scalars cost
+        more than this arithmetic (same IEEE results)."""
         d0x, d0y, d1x, d1y = a0x - px, a0y - py, a1x - px, a1y - py
         area = d0x * d1y - d0y * d1x
         n0, n1 = math.hypot(d0x, d0y), math.hypot(d1x, d1y)
@@ -110,17 +115,49 @@ class CornerFinder:
         if index is None:
             return None
         self.sweeps += 1
-        idx = index.query(min(px, a0x, a1x), min(py, a0y, a1y), max(px, a0x, a1x), max(py, a0y, a1y))
+        e = self._empty
+        if (e is not None and e[0] <= px <= e[2] and e[0] <= a0x <= e[2] and e[0] <= a1x <= e[2]
+                and e[1] <= py <= e[3] and e[1] <= a0y <= e[3] and e[1] <= a1y <= e[3]):
+            return None  # the triangle's box lies in a box known to hold no corner
+        idx = self._query(min(px, a0x, a1x), min(py, a0y, a1y), max(px, a0x, a1x), max(py, a0y, a1y))
+        if idx is None:
+            return None
         self.candidates += len(idx)
         if not len(idx):
             return None
         k = first_by_angle(px, py, a0x, a0y, a1x, a1y, float(s), n0, n1, index.points, idx, exclude)
         if k == EDGE:
+            p, a0, a1 = np.array((px, py)), np.array((a0x, a0y)), np.array((a1x, a1y))
             return self._first_on_edge(p, a0, a1, a0 - p, a1 - p, n0, n1, s, idx, exclude)
         if k < 0:
             return None
         i = int(idx[k])
         return i, index.points[i], s
+
+    def _query(self, x0: float, y0: float, x1: float, y1: float) -> np.ndarray | None:
+        """The corners inside the closed box, as the index's query gives them (same order); None
+        when there are none. Consecutive sweeps' boxes overlap almost entirely, and most hold no
+        corner: the corners of a box NEAR_GROW larger are kept, and while the sweep's box stays
+        inside it they are filtered here (when few) instead of asking the index again."""
+        index = self.index
+        if index.scan:
+            return index.query(x0, y0, x1, y1)
+        near = self._near
+        if near is None or not (near[0] <= x0 and near[1] <= y0 and x1 <= near[2] and y1 <= near[3]):
+            g = NEAR_GROW
+            box = (x0 - g, y0 - g, x1 + g, y1 + g)
+            got = index.query(*box)
+            pts = index.points
+            near = self._near = (*box, [(int(k), float(pts[k, 0]), float(pts[k, 1])) for k in got])
+            self._empty = None if len(got) else box
+        kept = near[4]
+        if not kept:
+            return None
+        if len(kept) > NEAR_FEW:
+            return index.query(x0, y0, x1, y1)
+        # the index's own inclusive test, in its order (a box's corners are a sub-list of a larger one's)
+        sel = [k for k, x, y in kept if x >= x0 and x <= x1 and y >= y0 and y <= y1]
+        return np.array(sel, dtype=np.int64) if sel else None
 
     def _first_on_edge(self, p, a0, a1, d0, d1, n0, n1, s, idx, exclude):
         """``first`` when a candidate lies on the old segment's line: the solid cells decide."""
@@ -210,15 +247,16 @@ def sweep_rest(p: np.ndarray, c: np.ndarray, a0: np.ndarray, a1: np.ndarray) -> 
     return a0 + min(max(t, 0.0), 1.0) * e
 
 
-def unwound_length(prev: np.ndarray, q: np.ndarray, a: np.ndarray, sign: int) -> float | None:
-    """The length of the fixed segment prev->q when the rope from pivot ``q`` (bending by
-    ``sign``) to the avatar at ``a`` has swung past the line prev->q to the unwinding side by
-    more than the hysteresis angle; None while the pivot holds."""
-    u, w = q - prev, a - q
-    nu, nw = math.hypot(*u), math.hypot(*w)
+def unwound_length(px: float, py: float, qx: float, qy: float, ax: float, ay: float,
+                   sign: int) -> float | None:
+    """The length of the fixed segment prev (px, py) -> q when the rope from pivot ``q``
+    (bending by ``sign``) to the avatar at ``a`` has swung past the line prev->q to the
+    unwinding side by more than the hysteresis angle; None while the pivot holds."""
+    ux, uy, wx, wy = qx - px, qy - py, ax - qx, ay - qy
+    nu, nw = math.hypot(ux, uy), math.hypot(wx, wy)
     if nu < 1e-12 or nw < 1e-9:
         return None
-    if sign * cross(u, w) >= -UNWRAP_SIN * nu * nw:
+    if sign * (ux * wy - uy * wx) >= -UNWRAP_SIN * nu * nw:
         return None
     return nu
 
