@@ -100,9 +100,9 @@ class StraightRope(Rope):
         self._stiffness = float(params["rope.stiffness"])
         self._damping = float(params["rope.damping"])
         av = ctx.avatar.position
-        self._a0 = (av.x, av.y)  # the avatar at the end of the last substep (floats: see post_substep)
+        self._a0 = complex(av.x, av.y)  # the avatar at the end of the last substep (x + iy: see post_substep)
         self._v_start = None
-        self._start: tuple | None = None  # avatar at the start of the substep, for SHAKE
+        self._start: complex | None = None  # avatar at the start of the substep, for SHAKE
         self._corners = CornerFinder(ctx.space, ctx.corners)
         self.anchor_force = 0.0
         self.wraps = 0
@@ -134,12 +134,12 @@ class StraightRope(Rope):
     def _fixed_anchors(self) -> list[Anchor]:
         return [self.anchor] + [p.anchor for p in self.pivots]
 
-    def _fixed_points(self) -> list[np.ndarray]:
-        return [self.anchor.world()] + [p.anchor.world() for p in self.pivots]
+    def _fixed_points(self) -> list[tuple[float, float]]:
+        return [self.anchor.xy()] + [p.anchor.xy() for p in self.pivots]
 
-    def _fixed_length(self, pts: list[np.ndarray] | None = None) -> float:
+    def _fixed_length(self, pts: list[tuple[float, float]] | None = None) -> float:
         pts = self._fixed_points() if pts is None else pts
-        return float(sum(math.hypot(*(b - a)) for a, b in zip(pts[:-1], pts[1:])))
+        return float(sum(math.hypot(bx - ax, by - ay) for (ax, ay), (bx, by) in zip(pts[:-1], pts[1:])))
 
     def _last_point(self) -> np.ndarray:
         return self.pivots[-1].anchor.world() if self.pivots else self.anchor.world()
@@ -159,10 +159,13 @@ class StraightRope(Rope):
     # --- wrapping (geometry in wrap.py) -----------------------------------------------
     def _sweep(self, a0x: float, a0y: float, a1x: float, a1y: float) -> None:
         """Wrap every corner the moving segment swept over going from a0 to a1."""
+        first, pivots = self._corners.first, self.pivots
         for _ in range(MAX_WRAPS):
-            px, py = self._last_xy()
-            exclude = self.pivots[-1].corner if self.pivots else -1
-            hit = self._corners.first(px, py, a0x, a0y, a1x, a1y, exclude)
+            if pivots:
+                (px, py), exclude = pivots[-1].anchor.xy(), pivots[-1].corner
+            else:
+                (px, py), exclude = self.anchor.xy(), -1
+            hit = first(px, py, a0x, a0y, a1x, a1y, exclude)
             if hit is None:
                 return
             idx, c, s = hit
@@ -247,7 +250,7 @@ class StraightRope(Rope):
         pivots = self.pivots
         last_before = pivots[-1] if pivots else None
         a0 = self._a0
-        self._sweep(a0[0], a0[1], ax, ay)
+        self._sweep(a0.real, a0.imag, ax, ay)
         if pivots:
             self._unwrap(ax, ay)
         if self._objects is not None:
@@ -276,7 +279,7 @@ class StraightRope(Rope):
         stretch = math.hypot(ax - qx, ay - qy) - self._last_rest - self._reel_pending
         self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
         self.anchor_force = self.tension
-        self._a0 = (ax, ay)
+        self._a0 = complex(ax, ay)
 
     def _contact_rounds(self, h: float, lam) -> tuple[float, float]:
         """The projection can pull the avatar into a block it is pressed against (pymunk solved
@@ -393,8 +396,7 @@ class StraightRope(Rope):
             zn, act, self.passes = grounded
             an, active = complex(zn[1]), bool(act[0])
         else:
-            start = None if self._start is None else complex(self._start[0], self._start[1])
-            an, active, self.passes, lam[0] = project_pinned(q, a, start, w1, rest, alpha_t, float(lam[0]),
+            an, active, self.passes, lam[0] = project_pinned(q, a, self._start, w1, rest, alpha_t, lam[0],
                                                              iterations, tol, chain_solver.SHAKE_PASSES,
                                                              chain_solver.SHAKE_STALL)
         v1 += (an - a) / h
@@ -425,7 +427,7 @@ class StraightRope(Rope):
             zn, active, self.passes = grounded
         else:
             # the correction acts along the segment as it was at the start of the substep (SHAKE)
-            start = None if self._start is None else np.array((z[0], complex(self._start[0], self._start[1])))
+            start = None if self._start is None else np.array((z[0], self._start))
             zn, active, self.passes = chain_solver.project(z, w, rest, alpha_t, lam, iterations, 1e-7 * rest[0],
                                                            unilateral=True, z_start=start, min_cos=SHAKE_MIN_COS)
         v = v + (zn - z) / h
@@ -490,7 +492,7 @@ class StraightRope(Rope):
     # --- state ------------------------------------------------------------------------
     def points(self) -> np.ndarray:
         av = self.ctx.avatar.position
-        return np.vstack(self._fixed_points() + [np.array((av.x, av.y))])
+        return np.array(self._fixed_points() + [(av.x, av.y)])
 
     # (the base class's numpy versions of these two cost more than the rope's own step: a few points)
     @property
@@ -501,7 +503,7 @@ class StraightRope(Rope):
 
     def fault(self) -> str | None:
         av = self.ctx.avatar.position
-        pts = [(av.x, av.y)] + [(float(p[0]), float(p[1])) for p in self._fixed_points()]
+        pts = [(av.x, av.y)] + self._fixed_points()
         if not all(math.isfinite(x) and math.isfinite(y) for x, y in pts):
             return "non-finite rope state"
         x0, y0, x1, y1 = self.ctx.bounds
@@ -510,7 +512,7 @@ class StraightRope(Rope):
         return None
 
     def energy(self, gravity: float) -> float:
-        av, q = self.ctx.avatar.position, self._last_point()
+        av, q = self.ctx.avatar.position, self._last_xy()
         d = math.hypot(av.x - q[0], av.y - q[1])
         stretch = max(d - self._last_rest, 0.0)
         return 0.5 * self._stiffness / self._last_rest * stretch * stretch

@@ -115,11 +115,19 @@ class CornerFinder:
         if index is None:
             return None
         self.sweeps += 1
+        # the triangle's box (builtin min / max, written out: they cost more than the compares)
+        x0 = a0x if a0x < px else px
+        x0 = a1x if a1x < x0 else x0
+        x1 = a0x if a0x > px else px
+        x1 = a1x if a1x > x1 else x1
+        y0 = a0y if a0y < py else py
+        y0 = a1y if a1y < y0 else y0
+        y1 = a0y if a0y > py else py
+        y1 = a1y if a1y > y1 else y1
         e = self._empty
-        if (e is not None and e[0] <= px <= e[2] and e[0] <= a0x <= e[2] and e[0] <= a1x <= e[2]
-                and e[1] <= py <= e[3] and e[1] <= a0y <= e[3] and e[1] <= a1y <= e[3]):
-            return None  # the triangle's box lies in a box known to hold no corner
-        idx = self._query(min(px, a0x, a1x), min(py, a0y, a1y), max(px, a0x, a1x), max(py, a0y, a1y))
+        if e is not None and e[0] <= x0 and e[1] <= y0 and x1 <= e[2] and y1 <= e[3]:
+            return None  # inside a box known to hold no corner
+        idx = self._query(x0, y0, x1, y1)
         if idx is None:
             return None
         self.candidates += len(idx)
