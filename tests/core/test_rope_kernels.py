@@ -13,7 +13,7 @@ import pytest
 from rope_sim import scenes
 from rope_sim.core import corners, jit
 from rope_sim.core.corners import CornerIndex
-from rope_sim.core.ropes import chain_solver, grip, projection, straight, wrap
+from rope_sim.core.ropes import chain_solver, grip, projection, straight, straight_kernels, wrap
 from rope_sim.core.world import World
 
 TOL_M = 1e-9  # m
@@ -91,6 +91,11 @@ def test_the_rope_moves_the_same_with_the_kernels_and_in_plain_python(scene, mon
             monkeypatch.setattr(straight, "project_pinned", counted(jit.python_version(projection.project_pinned)))
             monkeypatch.setattr(wrap, "first_by_angle", counted(jit.python_version(wrap.first_by_angle)))
             monkeypatch.setattr(corners, "grid_query", counted(jit.python_version(corners.grid_query)))
+            # the usual substep's kernel, and the kernels it calls
+            monkeypatch.setattr(straight, "common_substep", jit.python_version(straight_kernels.common_substep))
+            monkeypatch.setattr(straight_kernels, "project_pinned",
+                                counted(jit.python_version(projection.project_pinned)))
+            monkeypatch.setattr(straight_kernels, "first_by_angle", counted(jit.python_version(wrap.first_by_angle)))
         if scene == "peg swing":
             world, inputs = scenes.peg_pendulum("straight", params={"rope.damping": 5.0}), [(0, 0)] * 400
         else:

@@ -386,6 +386,62 @@ def _trajectory(fast: bool, make, inputs) -> np.ndarray:
     return np.array(out)
 
 
+def _kicked_world():
+    world = release_world(0.0, {"physics.substeps": 4, "rope.damping": 50.0}, far_pegs=True)
+    world.avatar.body.velocity = (30.0, 0.0)
+    return world
+
+
+def _state_trace(common: bool, make, inputs) -> list:
+    """Everything a frame leaves behind, as exact values (repr), with the usual substep as one
+    kernel (straight_kernels.py) or as the Python steps."""
+    from rope_sim.core.ropes.base import RopeOptions
+
+    world = make()
+    world.rope.ctx.options = RopeOptions(common_kernel=common)
+    out = []
+    for move in inputs:
+        world.set_input(*move)
+        world.step()
+        b, r = world.avatar.body, world.rope
+        out.append(repr((tuple(b.position), tuple(b.velocity), r.tension, r.passes, r.rest_length, r.wraps,
+                         r.unwraps, r.sweeps, r.candidates, r.points().tolist(), world.pop_events())))
+    return out
+
+
+@pytest.mark.parametrize("scene", ["peg swing, damped", "kicked round the peg", "standing, reeled in and out"])
+def test_the_common_substep_kernel_matches_the_python_steps_exactly(scene):
+    # The kernel decides a substep only where the Python steps would wrap and unwrap nothing,
+    # and then in the same arithmetic: every frame, counters and events included, is the same.
+    if scene == "peg swing, damped":
+        make = lambda: release_world(50.0, params={"rope.damping": 5.0})  # noqa: E731
+        inputs = [(0.0, 0.0)] * 400
+    elif scene == "kicked round the peg":
+        make, inputs = _kicked_world, [(0.0, 0.0)] * 120
+    else:
+        make = _standing_world
+        inputs = [(1.0, 0.0)] * 30 + [(0.0, -1.0)] * 120 + [(0.0, 0.0)] * 60 + [(0.0, 1.0)] * 60 + [(-1.0, 0.0)] * 60
+    calls = {True: 0, False: 0}
+    from rope_sim.core.ropes import straight
+
+    inner = straight.StraightRope._common_substep
+
+    def counted(self, *args):
+        done = inner(self, *args)
+        calls[done] += 1
+        return done
+
+    straight.StraightRope._common_substep = counted
+    try:
+        kernel = _state_trace(True, make, inputs)
+        assert calls[True] > calls[False] > 0  # most substeps by the kernel, some handed back
+        python = _state_trace(False, make, inputs)
+    finally:
+        straight.StraightRope._common_substep = inner
+    assert kernel == python
+    assert "'wrap'" in "".join(kernel) or scene.startswith("standing")
+
+
 def _standing_world():
     from rope_sim import scenes
 

@@ -88,6 +88,8 @@ class RopeOptions:
     adaptive_share: bool = True
     # straight: the projection from a static point as scalar kernels (False: the numpy solver's)
     pinned_fast_path: bool = True
+    # straight: a substep that wraps and unwraps nothing as one kernel (False: the Python steps)
+    common_kernel: bool = True
 
 
 @dataclass

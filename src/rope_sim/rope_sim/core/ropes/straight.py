@@ -64,6 +64,7 @@ from .body_io import get_mass, get_position, get_velocity, set_position, set_vel
 from .coupling import inverse_moment, is_dynamic
 from .projection import (SHAKE_MIN_COS, damp_general, project_general, project_grounded,
                          project_pinned, rigids)
+from .straight_kernels import common_substep
 from .wrap import MAX_BOX_WRAPS, MAX_WRAPS, CornerFinder, Pivot, box_pivot, sweep_rest, unwound_length
 
 MIN_LAST = 0.01  # m: shortest rest length of the moving segment (reel-in clamps here)
@@ -71,6 +72,9 @@ CLEAR_MARGIN = 1e-3  # m: the avatar's box must stay this far from every block t
 NEAR_BOX = 0.25  # m: the blocks near the avatar are looked up again when it has moved this far
 
 __all__ = ["MIN_LAST", "Pivot", "StraightRope"]
+
+# common_substep's corner arguments for a level without corners
+_NO_CORNERS = (np.zeros(4), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
 
 
 def _dynamic_bodies(anchors: list[Anchor]) -> tuple[list[pymunk.Body], np.ndarray]:
@@ -245,6 +249,26 @@ class StraightRope(Rope):
             ax += h * (vel.x - v0[0])
             ay += h * (vel.y - v0[1])
             self._v_start = None
+        # the multiplier, in place: a list on the scalar paths, the numpy solver's array on its own
+        lam = [0.0] if self.ctx.options.pinned_fast_path else np.zeros(1)
+        if not self._common_substep(h, ax, ay, v1, lam):
+            self._substep_steps(h, ax, ay, v1, lam)
+        pos = get_position(handle)
+        ax, ay = pos.x, pos.y
+        c = self._clear  # (_near_blocks' first test: in the air the contact rounds have nothing to do)
+        if c is None or not (c[0] < ax < c[2] and c[1] < ay < c[3]):
+            ax, ay = self._contact_rounds(h, lam)
+        # Tension from the final geometry (T = EA·strain of the elastic segment): the multiplier
+        # summed over the push-out rounds overstates it when the avatar is wedged against a block.
+        qx, qy = self._last_xy()
+        stretch = math.hypot(ax - qx, ay - qy) - self._last_rest - self._reel_pending
+        self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
+        self.anchor_force = self.tension
+        self._a0 = complex(ax, ay)
+
+    def _substep_steps(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
+        """Sweep, unwrap, wrap moving boxes, reel and project, the avatar predicted at (ax, ay)
+        with velocity ``v1``."""
         if self._moving:
             self._follow_bodies(h)
         pivots = self.pivots
@@ -260,26 +284,59 @@ class StraightRope(Rope):
         # SHAKE needs the segment's direction at the start of the substep: not known once the
         # segment starts at a new pivot (a wrap or unwrap this substep): closest point then
         self._start = a0 if (pivots[-1] if pivots else None) is last_before else None
-        # the multiplier, in place: a list on the scalar paths, the numpy solver's array on its own
-        fast = self.ctx.options.pinned_fast_path
-        lam = [0.0] if fast else np.zeros(1)
-        if fast and not self._moving:
+        if self.ctx.options.pinned_fast_path and not self._moving:
             qx, qy = pivots[-1].anchor.xy() if pivots else self.anchor.xy()
             self._project_static(h, complex(qx, qy), complex(ax, ay), lam, True, v1)
         else:
             self._project(h, ax, ay, lam, damp=True)
-        pos = get_position(handle)
-        ax, ay = pos.x, pos.y
-        c = self._clear  # (_near_blocks' first test: in the air the contact rounds have nothing to do)
-        if c is None or not (c[0] < ax < c[2] and c[1] < ay < c[3]):
-            ax, ay = self._contact_rounds(h, lam)
-        # Tension from the final geometry (T = EA·strain of the elastic segment): the multiplier
-        # summed over the push-out rounds overstates it when the avatar is wedged against a block.
-        qx, qy = self._last_xy()
-        stretch = math.hypot(ax - qx, ay - qy) - self._last_rest - self._reel_pending
-        self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
-        self.anchor_force = self.tension
-        self._a0 = complex(ax, ay)
+
+    def _common_substep(self, h: float, ax: float, ay: float, v1: complex, lam) -> bool:
+        """``_substep_steps`` as one kernel (straight_kernels.py) when the substep is a usual one:
+        static fixed points, nothing to reel or hold on the ground, no moving box, and the kernel
+        finds no corner to wrap or pivot to unwrap. False: nothing done, run the steps."""
+        ctx = self.ctx
+        opts = ctx.options
+        if self._moving or self._reel_steps > 0 or not (opts.common_kernel and opts.pinned_fast_path):
+            return False
+        objs = self._objects
+        if (objs is not None and objs.boxes) or ctx.grip() * h * h > 0.0:
+            return False
+        finder = self._corners
+        index = finder.index
+        if index is None:
+            near, kept, scratch, points = _NO_CORNERS
+        elif finder.kept is None or index.scan:
+            return False
+        else:
+            (near, kept, scratch), points = finder.kept, index.points
+        pivots = self.pivots
+        if pivots:
+            pv = pivots[-1]
+            (qx, qy), exclude = pv.anchor.xy(), pv.corner
+            px, py = pivots[-2].anchor.xy() if len(pivots) > 1 else self.anchor.xy()
+            nu, sign = math.hypot(qx - px, qy - py), float(pv.sign)
+        else:
+            (qx, qy), exclude = self.anchor.xy(), -1
+            px = py = nu = sign = 0.0
+        a0 = self._a0
+        a0x, a0y = a0.real, a0.imag
+        handle = ctx.avatar._body
+        ok, swept, count, an, v, passes, lam0 = common_substep(
+            ax, ay, a0x, a0y, qx, qy, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy),
+            index is not None, near, kept, points, scratch, exclude, bool(pivots), px, py, nu, sign, v1,
+            1.0 / get_mass(handle), self._last_rest, self._stiffness, self._damping, h,
+            int(ctx.params()["physics.iterations"]), chain_solver.SHAKE_PASSES, chain_solver.SHAKE_STALL)
+        if not ok:
+            return False
+        if swept and index is not None:
+            finder.sweeps += 1
+            finder.candidates += count
+        self._start = a0
+        self.passes = passes
+        lam[0] = lam0
+        set_position(handle, (an.real, an.imag))
+        set_velocity(handle, (v.real, v.imag))
+        return True
 
     def _contact_rounds(self, h: float, lam) -> tuple[float, float]:
         """The projection can pull the avatar into a block it is pressed against (pymunk solved

@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .. import jit
-from . import body_mirror, chain_solver, projection, substep_kernels
+from . import body_mirror, chain_solver, projection, straight_kernels, substep_kernels
 from .contact import BlockSet
 from .grip import holds
 
@@ -72,6 +72,11 @@ def _explicit_springs() -> None:
     chain_solver.explicit_forces(z, z * 0.1, np.full(2, 0.7), np.full(2, 1e4), np.full(2, 1.0))
 
 
+def _straight() -> None:
+    projection.warm_up()
+    straight_kernels.warm_up()
+
+
 @dataclass(frozen=True)
 class Job:
     warm: Callable[[], None]
@@ -82,7 +87,7 @@ JOBS = {
     "chain projection": Job(_chain_projection, 6.0),
     "chain motion": Job(_chain_motion, 2.5),
     "explicit springs": Job(_explicit_springs, 0.5),
-    "straight": Job(projection.warm_up, 1.5),
+    "straight": Job(_straight, 1.5),
 }
 _CHAIN = ("chain projection", "chain motion")
 NEEDS = {"spring": _CHAIN, "rigid": _CHAIN, "straight": ("straight",)}

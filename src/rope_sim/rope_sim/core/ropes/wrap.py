@@ -59,6 +59,8 @@ class CornerFinder:
         self._solid_dirs: dict[int, np.ndarray] = {}
         self._near: tuple | None = None  # (x0, y0, x1, y1, [(corner, x, y), ...]): see _query
         self._empty: tuple | None = None  # that box (x0, y0, x1, y1) when it holds no corner
+        # the kept box and corners as arrays, for straight_kernels.common_substep (None: none yet)
+        self.kept: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.sweeps = 0
         self.candidates = 0
 
@@ -158,6 +160,7 @@ class CornerFinder:
             pts = index.points
             near = self._near = (*box, [(int(k), float(pts[k, 0]), float(pts[k, 1])) for k in got])
             self._empty = None if len(got) else box
+            self.kept = (np.array(box), np.array(got, dtype=np.int64), np.zeros(len(got), dtype=np.int64))
         kept = near[4]
         if not kept:
             return None

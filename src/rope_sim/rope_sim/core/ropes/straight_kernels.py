@@ -1,0 +1,87 @@
+"""The straight rope's usual substep in one compiled call: no wrap, no unwrap, in the air.
+
+Almost every substep of a straight rope sweeps past no corner, keeps its pivots and projects the
+moving segment from a static point. ``common_substep`` runs that case (StraightRope.post_substep's
+steps 2, 3 and 5 with the velocity update and damping) as one kernel, so the substep pays one
+call instead of a few dozen Python operations. It decides only what it decides exactly as the
+Python path does: the same tests in the same IEEE arithmetic, the lengths that Python's
+``math.hypot`` gives passed in (numba's hypot may differ from it in the last bit), the same
+sub-kernels (``wrap.first_by_angle``, ``projection.project_pinned``). Whenever the Python path
+would do more than that (a corner hit, an unwrap, a sweep whose box leaves the corner finder's
+kept box) it returns ``ok`` False, having changed nothing, and the rope runs the Python path.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..jit import kernel
+from .projection import project_pinned
+from .wrap import _SIN_TOL, UNWRAP_SIN, first_by_angle
+
+
+@kernel
+def common_substep(ax: float, ay: float, a0x: float, a0y: float, qx: float, qy: float, n0: float, n1: float,
+                   has_index: bool, near: np.ndarray, kept: np.ndarray, points: np.ndarray, scratch: np.ndarray,
+                   exclude: int, has_pivot: bool, px: float, py: float, nu: float, sign: float, v1: complex,
+                   w1: float, rest: float, stiffness: float, damping: float, h: float, iterations: int,
+                   shake_passes: int, shake_stall: float) -> tuple[bool, bool, int, complex, complex, int, float]:
+    """One usual substep of the moving segment from the static point q to the avatar predicted at a.
+
+    a0: the avatar a substep ago; n0, n1: |a0 - q|, |a - q| by math.hypot. The sweep (q, a0, a)
+    is CornerFinder.first's: ``near`` (x0, y0, x1, y1) the finder's kept box, ``kept`` its corners
+    (rows of ``points``) in the index's order, ``scratch`` room for them. The unwrap test is
+    wrap.unwound_length's for the last pivot at q after the point p (``nu`` = |q - p|, winding
+    ``sign``). Then projection.project_pinned from a0 (SHAKE) and the velocity ``v1`` updated
+    and damped as StraightRope._project_static does. Returns (ok, swept: the sweep counts as one,
+    candidates handed to the wrap test, avatar position, velocity, passes, multiplier).
+    """
+    d0x, d0y, d1x, d1y = a0x - qx, a0y - qy, ax - qx, ay - qy
+    area = d0x * d1y - d0y * d1x
+    swept = not (n0 < 1e-12 or n1 < 1e-12 or abs(area) <= _SIN_TOL * n0 * n1)
+    count = 0
+    if swept and has_index:
+        x0 = a0x if a0x < qx else qx
+        x0 = ax if ax < x0 else x0
+        x1 = a0x if a0x > qx else qx
+        x1 = ax if ax > x1 else x1
+        y0 = a0y if a0y < qy else qy
+        y0 = ay if ay < y0 else y0
+        y1 = a0y if a0y > qy else qy
+        y1 = ay if ay > y1 else y1
+        if not (near[0] <= x0 and near[1] <= y0 and x1 <= near[2] and y1 <= near[3]):
+            return False, swept, 0, 0j, 0j, 0, 0.0  # the finder asks its index again
+        for m in range(kept.shape[0]):
+            k = kept[m]
+            cx, cy = points[k, 0], points[k, 1]
+            if cx >= x0 and cx <= x1 and cy >= y0 and cy <= y1:
+                scratch[count] = k
+                count += 1
+        if count > 0:
+            s = 1.0 if area > 0 else -1.0
+            if first_by_angle(qx, qy, a0x, a0y, ax, ay, s, n0, n1, points, scratch[:count], exclude) != -1:
+                return False, swept, count, 0j, 0j, 0, 0.0  # a wrap (or a corner on the line)
+    if has_pivot and not (nu < 1e-12 or n1 < 1e-9):
+        ux, uy = qx - px, qy - py
+        if not (sign * (ux * d1y - uy * d1x) >= -UNWRAP_SIN * nu * n1):
+            return False, swept, count, 0j, 0j, 0, 0.0  # it unwraps
+    q, a = complex(qx, qy), complex(ax, ay)
+    alpha_t = rest / stiffness / (h * h)
+    an, active, passes, lam = project_pinned(q, a, complex(a0x, a0y), w1, rest, alpha_t, 0.0, iterations,
+                                             1e-7 * rest, shake_passes, shake_stall)
+    v1 += (an - a) / h
+    if damping > 0.0 and active:  # a slack rope neither pushes nor damps
+        d = an - q
+        n = d / max(abs(d), 1e-12)
+        b_h = h * damping / rest
+        mu = (v1 * n.conjugate()).real / (w1 + 1.0 / b_h)
+        v1 -= w1 * n * mu
+    return True, swept, count, an, v1, passes, lam
+
+
+def warm_up() -> None:
+    """Compile, or load from numba's cache, the kernel with the argument types of the rope's calls."""
+    pts = np.array(((0.6, -0.2), (5.0, 5.0)))
+    for has_pivot in (False, True):
+        common_substep(0.6, -0.5, 0.5, -0.5, 0.0, 0.0, 0.7, 0.78, True, np.array((-1.0, -1.0, 1.0, 1.0)),
+                       np.array((0, 1), dtype=np.int64), pts, np.zeros(2, dtype=np.int64), -1, has_pivot, -1.0,
+                       0.0, 1.0, 1.0, 0.1 + 0.2j, 0.2, 0.7, 1e8, 10.0, 1e-3, 10, 4, 0.5)
