@@ -47,8 +47,13 @@ point (coupling.py); the correction goes back to the bodies as position and velo
 so the pull is equal and opposite. With only static fixed points this is exactly the
 one-segment solve above (the fixed lengths do not change).
 
+A usual substep (static fixed points, in the air, nothing reeled, no moving box, no wrap and no
+unwrap: almost all of them) runs the sweep, the unwrap test and the projection as one kernel
+(straight_kernels.py), which hands anything else back to the steps above unchanged.
+
 This file keeps the rope's state and its hooks; the wrap geometry is in wrap.py, the
-projections in projection.py.
+projections in projection.py, the usual substep's kernel in straight_kernels.py; the avatar's
+position and velocity pass as floats through body_io.py.
 """
 from __future__ import annotations
 
@@ -425,18 +430,19 @@ class StraightRope(Rope):
         self._fixed_ref = fixed
 
     # --- projection (the solves in projection.py) --------------------------------------
-    def _project(self, h: float, ax: float, ay: float, lam, damp: bool, v: complex | None = None) -> None:
-        """Project the moving segment with the avatar at (ax, ay); ``v``: its velocity, if known."""
+    def _project(self, h: float, ax: float, ay: float, lam, damp: bool) -> None:
+        """Project the moving segment with the avatar at (ax, ay)."""
         if self._moving:
             self._project_general(h, (ax, ay), lam, damp)
         elif self.ctx.options.pinned_fast_path:
             qx, qy = self._last_xy()
-            self._project_static(h, complex(qx, qy), complex(ax, ay), lam, damp, v)
+            self._project_static(h, complex(qx, qy), complex(ax, ay), lam, damp, None)
         else:
             self._project_reference(h, (ax, ay), lam, damp)
 
     def _project_static(self, h: float, q: complex, a: complex, lam, damp: bool, v1: complex | None) -> None:
-        """The moving segment from a static point ``q``, in plain Python and scalar kernels."""
+        """The moving segment from a static point ``q``, in plain Python and scalar kernels; ``v1``:
+        the avatar's velocity (None: read it)."""
         handle = self.ctx.avatar._body
         w1 = 1.0 / get_mass(handle)
         if v1 is None:
