@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
-from pymunk._chipmunk import ffi as _ffi
-from pymunk._chipmunk import lib as _cp
+from pymunk._chipmunk_cffi import ffi as _ffi
+from pymunk._chipmunk_cffi import lib as _cp
 
 from .ropes.base import CAT_AVATAR, CAT_LEVEL, CAT_OBJECT
 
