@@ -309,3 +309,24 @@ def test_a_read_only_install_caches_in_the_user_cache_directory(tmp_path):
     finally:
         for p in tree.rglob("*"):
             p.chmod(0o755 if p.is_dir() else 0o644)
+
+
+def test_a_direct_call_gives_the_dispatched_result_and_skips_nothing_it_should_not():
+    """jit.direct: the compiled entry point once the kernel has exactly one signature (the same
+    numbers as the dispatcher's call), the kernel itself before that and for a plain function."""
+    def plain(a, b):
+        return a + b
+
+    import numba
+
+    assert jit.direct(plain) is plain
+    k = numba.njit(lambda x, w: (x * w).sum() + 1.5)  # a fresh dispatcher: nothing compiled yet
+    assert jit.direct(k) is k
+    x = np.linspace(0.0, 1.0, 7)
+    want = k(x, 0.25)
+    entry = jit.direct(k)
+    assert entry is not k and jit.direct(k) is entry  # (resolved once, then kept)
+    assert entry(x, 0.25) == want
+    assert entry(x, 1) == k(x, 1.0)  # a Python int for a float parameter is converted
+    with pytest.raises(TypeError):
+        entry(x.astype(np.int32), 0.25)  # an array of another type is refused, not misread

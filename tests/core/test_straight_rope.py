@@ -428,7 +428,7 @@ def test_the_common_substep_kernel_matches_the_python_steps_exactly(scene):
 
     def counted(self, *args):
         done = inner(self, *args)
-        calls[done] += 1
+        calls[done is not None] += 1
         return done
 
     straight.StraightRope._common_substep = counted

@@ -129,6 +129,25 @@ def cache_stats() -> dict[str, tuple[int, int]]:
     return out
 
 
+_DIRECT: dict = {}  # kernel -> its compiled entry point (direct)
+
+
+def direct(fn: Callable) -> Callable:
+    """The compiled entry point of a kernel with exactly one compiled signature: a call without
+    numba's dispatch, which types every argument on every call (about 0.4 µs of a call with 28
+    arguments). The caller must pass that signature's types (the entry point converts a Python
+    number to the parameter's type and refuses an array of another type). ``fn`` itself while it
+    has no compiled signature or several, and when the JIT is off."""
+    entry = _DIRECT.get(fn)
+    if entry is not None:
+        return entry
+    overloads = getattr(fn, "overloads", None)
+    if not overloads or len(overloads) != 1:
+        return fn
+    entry = _DIRECT[fn] = next(iter(overloads.values())).entry_point
+    return entry
+
+
 def python_version(fn: Callable) -> Callable:
     """The plain-Python function behind a kernel (the kernel itself when the JIT is off)."""
     return getattr(fn, "py_func", fn)

@@ -63,6 +63,7 @@ from typing import Any, Mapping
 import numpy as np
 import pymunk
 
+from ..jit import direct
 from . import chain_solver
 from .base import SOLID_MASK, Anchor, Rope, RopeContext
 from .body_io import get_mass, get_position, get_velocity, set_position, set_velocity
@@ -108,6 +109,7 @@ class StraightRope(Rope):
         self._last_rest = max(float(rest_length), MIN_LAST)
         self._stiffness = float(params["rope.stiffness"])
         self._damping = float(params["rope.damping"])
+        self._iterations = int(params["physics.iterations"])
         av = ctx.avatar.position
         self._a0 = complex(av.x, av.y)  # the avatar at the end of the last substep (x + iy: see post_substep)
         self._v_start = None
@@ -256,16 +258,20 @@ class StraightRope(Rope):
             self._v_start = None
         # the multiplier, in place: a list on the scalar paths, the numpy solver's array on its own
         lam = [0.0] if self.ctx.options.pinned_fast_path else np.zeros(1)
-        if not self._common_substep(h, ax, ay, v1, lam):
+        done = self._common_substep(h, ax, ay, v1, lam)
+        if done is None:
             self._substep_steps(h, ax, ay, v1, lam)
-        pos = get_position(handle)
-        ax, ay = pos.x, pos.y
+            pos = get_position(handle)
+            ax, ay = pos.x, pos.y
+        else:
+            ax, ay, q = done
         c = self._clear  # (_near_blocks' first test: in the air the contact rounds have nothing to do)
         if c is None or not (c[0] < ax < c[2] and c[1] < ay < c[3]):
             ax, ay = self._contact_rounds(h, lam)
+            done = None  # (a push-out may have wrapped a corner)
         # Tension from the final geometry (T = EA·strain of the elastic segment): the multiplier
         # summed over the push-out rounds overstates it when the avatar is wedged against a block.
-        qx, qy = self._last_xy()
+        qx, qy = self._last_xy() if done is None else q
         stretch = math.hypot(ax - qx, ay - qy) - self._last_rest - self._reel_pending
         self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
         self.anchor_force = self.tension
@@ -295,23 +301,24 @@ class StraightRope(Rope):
         else:
             self._project(h, ax, ay, lam, damp=True)
 
-    def _common_substep(self, h: float, ax: float, ay: float, v1: complex, lam) -> bool:
+    def _common_substep(self, h: float, ax: float, ay: float, v1: complex, lam) -> tuple | None:
         """``_substep_steps`` as one kernel (straight_kernels.py) when the substep is a usual one:
         static fixed points, nothing to reel or hold on the ground, no moving box, and the kernel
-        finds no corner to wrap or pivot to unwrap. False: nothing done, run the steps."""
+        finds no corner to wrap or pivot to unwrap. Returns the avatar's new position and the last
+        fixed point ((x, y, (qx, qy))), or None: nothing done, run the steps."""
         ctx = self.ctx
         opts = ctx.options
         if self._moving or self._reel_steps > 0 or not (opts.common_kernel and opts.pinned_fast_path):
-            return False
+            return None
         objs = self._objects
         if (objs is not None and objs.boxes) or ctx.grip() * h * h > 0.0:
-            return False
+            return None
         finder = self._corners
         index = finder.index
         if index is None:
             near, kept, scratch, points = _NO_CORNERS
         elif finder.kept is None or index.scan:
-            return False
+            return None
         else:
             (near, kept, scratch), points = finder.kept, index.points
         pivots = self.pivots
@@ -326,13 +333,13 @@ class StraightRope(Rope):
         a0 = self._a0
         a0x, a0y = a0.real, a0.imag
         handle = ctx.avatar._body
-        ok, swept, count, an, v, passes, lam0 = common_substep(
+        ok, swept, count, an, v, passes, lam0 = direct(common_substep)(
             ax, ay, a0x, a0y, qx, qy, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy),
             index is not None, near, kept, points, scratch, exclude, bool(pivots), px, py, nu, sign, v1,
             1.0 / get_mass(handle), self._last_rest, self._stiffness, self._damping, h,
-            int(ctx.params()["physics.iterations"]), chain_solver.SHAKE_PASSES, chain_solver.SHAKE_STALL)
+            self._iterations, chain_solver.SHAKE_PASSES, chain_solver.SHAKE_STALL)
         if not ok:
-            return False
+            return None
         if swept and index is not None:
             finder.sweeps += 1
             finder.candidates += count
@@ -341,7 +348,7 @@ class StraightRope(Rope):
         lam[0] = lam0
         set_position(handle, (an.real, an.imag))
         set_velocity(handle, (v.real, v.imag))
-        return True
+        return an.real, an.imag, (qx, qy)
 
     def _contact_rounds(self, h: float, lam) -> tuple[float, float]:
         """The projection can pull the avatar into a block it is pressed against (pymunk solved
@@ -551,6 +558,7 @@ class StraightRope(Rope):
     def apply_params(self, params: Mapping[str, Any]) -> None:
         self._stiffness = float(params["rope.stiffness"])
         self._damping = float(params["rope.damping"])
+        self._iterations = int(params["physics.iterations"])
 
     # --- state ------------------------------------------------------------------------
     def points(self) -> np.ndarray:
