@@ -481,7 +481,7 @@ def test_push_out_skips_pymunk_only_where_no_block_can_touch_the_avatar():
         if k % 20 == 0:
             x, y = rng.uniform(0.0, world.level.width), rng.uniform(0.0, world.level.height)
         x, y = float(x + rng.normal(0.0, 0.03)), float(y + rng.normal(0.0, 0.03))
-        near = rope._near_blocks(x, y)
+        near = rope._blocks.near(x, y)
         said[near] += 1
         if not near:
             body.position = (x, y)

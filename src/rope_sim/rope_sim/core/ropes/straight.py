@@ -52,8 +52,9 @@ unwrap: almost all of them) runs the sweep, the unwrap test and the projection a
 (straight_kernels.py), which hands anything else back to the steps above unchanged.
 
 This file keeps the rope's state and its hooks; the wrap geometry is in wrap.py, the
-projections in projection.py, the usual substep's kernel in straight_kernels.py; the avatar's
-position and velocity pass as floats through body_io.py.
+projections in projection.py, the avatar's push-out from blocks in avatar_contact.py, the usual
+substep's kernel in straight_kernels.py; the avatar's position and velocity pass as floats
+through body_io.py.
 """
 from __future__ import annotations
 
@@ -65,7 +66,8 @@ import pymunk
 
 from ..jit import direct
 from . import chain_solver
-from .base import SOLID_MASK, Anchor, Rope, RopeContext
+from .avatar_contact import AvatarPushOut
+from .base import Anchor, Rope, RopeContext
 from .body_io import get_mass, get_position, get_velocity, set_position, set_velocity
 from .coupling import inverse_moment, is_dynamic
 from .projection import (SHAKE_MIN_COS, damp_general, project_general, project_grounded,
@@ -74,8 +76,6 @@ from .straight_kernels import common_substep
 from .wrap import MAX_BOX_WRAPS, MAX_WRAPS, CornerFinder, Pivot, box_pivot, sweep_rest, unwound_length
 
 MIN_LAST = 0.01  # m: shortest rest length of the moving segment (reel-in clamps here)
-CLEAR_MARGIN = 1e-3  # m: the avatar's box must stay this far from every block to skip the push-out
-NEAR_BOX = 0.25  # m: the blocks near the avatar are looked up again when it has moved this far
 
 __all__ = ["MIN_LAST", "Pivot", "StraightRope"]
 
@@ -123,13 +123,7 @@ class StraightRope(Rope):
         self._fixed_ref = 0.0  # fixed length the moving segment's rest length is measured against
         self._moving = not anchor.is_static  # a fixed point on a non-static body: general solve
         self._body_v0: list = []  # (body, v, w) of dynamic fixed bodies before space.step
-        # The avatar's reach from its centre (its shapes' bounds), and a box its centre may roam
-        # without touching any static block: the push-out asks pymunk only near a block.
-        x, y = av.x, av.y
-        self._reach = max(max(b.right - x, x - b.left, b.top - y, y - b.bottom)
-                          for b in (sh.cache_bb() for sh in ctx.avatar.shapes))
-        self._clear: tuple | None = None
-        self._near: tuple | None = None  # (x0, y0, x1, y1, blocks): the blocks near a box of centres
+        self._blocks = AvatarPushOut(ctx)
 
     @property
     def sweeps(self) -> int:
@@ -265,7 +259,7 @@ class StraightRope(Rope):
             ax, ay = pos.x, pos.y
         else:
             ax, ay, q = done
-        c = self._clear  # (_near_blocks' first test: in the air the contact rounds have nothing to do)
+        c = self._blocks.clear  # (near()'s first test: in the air the contact rounds have nothing to do)
         if c is None or not (c[0] < ax < c[2] and c[1] < ay < c[3]):
             ax, ay = self._contact_rounds(h, lam)
             done = None  # (a push-out may have wrapped a corner)
@@ -359,7 +353,7 @@ class StraightRope(Rope):
         for last_round in (False, False, True):
             p = get_position(handle)
             bx, by = p.x, p.y
-            if not self._push_out(bx, by):
+            if not self._blocks.push_out(bx, by):
                 return bx, by
             p = get_position(handle)
             ax, ay = p.x, p.y
@@ -368,61 +362,6 @@ class StraightRope(Rope):
             if not last_round:
                 self._project(h, ax, ay, lam, damp=False)
         return ax, ay
-
-    def _near_blocks(self, x: float, y: float) -> bool:
-        """Whether the avatar centred at (x, y) may overlap a static block (False: it cannot)."""
-        c = self._clear
-        if c is not None and c[0] < x < c[2] and c[1] < y < c[3]:
-            return False
-        b = self.ctx.blocks
-        if b is None or not len(b.x0):
-            return b is None
-        r, m = self._reach, NEAR_BOX
-        near = self._near
-        if near is None or not (near[0] < x < near[2] and near[1] < y < near[3]):
-            # the blocks within 2m of the avatar's box: any other stays more than m away while its
-            # centre keeps within m of here
-            idx = b.near(x - r - 2 * m, y - r - 2 * m, x + r + 2 * m, y + r + 2 * m)
-            near = self._near = (x - m, y - m, x + m, y + m,
-                                 [(float(b.x0[i]), float(b.y0[i]), float(b.x1[i]), float(b.y1[i])) for i in idx])
-        # how far the avatar's box may move (in x and y alike) before it touches the nearest block
-        free = m
-        for x0, y0, x1, y1 in near[4]:
-            free = min(free, max(x0 - (x + r), (x - r) - x1, y0 - (y + r), (y - r) - y1))
-        free -= CLEAR_MARGIN
-        if free <= 0.0:
-            self._clear = None
-            return True
-        self._clear = (x - free, y - free, x + free, y + free)
-        return False
-
-    def _push_out(self, x: float, y: float) -> bool:
-        """Move the avatar (centred at x, y) out of static solids it overlaps; drop its velocity
-        into them."""
-        av = self.ctx.avatar
-        if not self._near_blocks(x, y):
-            return False
-        slop = self.ctx.space.collision_slop
-        moved = False
-        for shape in av.shapes:
-            for info in self.ctx.space.shape_query(shape):
-                other = info.shape
-                if other.body.body_type != pymunk.Body.STATIC or not (other.filter.categories & SOLID_MASK):
-                    continue
-                pts = info.contact_point_set.points
-                if not pts:
-                    continue
-                depth = max(-pt.distance for pt in pts) - slop
-                if depth <= 0.0:
-                    continue
-                n = info.contact_point_set.normal  # from the avatar into the solid
-                p, v = av.position, av.velocity
-                av.position = (p.x - n.x * depth, p.y - n.y * depth)
-                vn = v.x * n.x + v.y * n.y
-                if vn > 0.0:
-                    av.velocity = (v.x - vn * n.x, v.y - vn * n.y)
-                moved = True
-        return moved
 
     def _follow_bodies(self, h: float) -> None:
         """Moving fixed points: predict the dynamic bodies as the avatar is (symplectic Euler), and
