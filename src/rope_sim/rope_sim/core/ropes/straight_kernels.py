@@ -16,7 +16,7 @@ import numpy as np
 
 from ..jit import kernel
 from .projection import project_pinned
-from .wrap import _SIN_TOL, UNWRAP_SIN, first_by_angle
+from .wrap import _SIN_TOL, UNWRAP_SIN, first_by_angle, triangle_box
 
 
 @kernel
@@ -40,14 +40,7 @@ def common_substep(ax: float, ay: float, a0x: float, a0y: float, qx: float, qy: 
     swept = not (n0 < 1e-12 or n1 < 1e-12 or abs(area) <= _SIN_TOL * n0 * n1)
     count = 0
     if swept and has_index:
-        x0 = a0x if a0x < qx else qx
-        x0 = ax if ax < x0 else x0
-        x1 = a0x if a0x > qx else qx
-        x1 = ax if ax > x1 else x1
-        y0 = a0y if a0y < qy else qy
-        y0 = ay if ay < y0 else y0
-        y1 = a0y if a0y > qy else qy
-        y1 = ay if ay > y1 else y1
+        x0, y0, x1, y1 = triangle_box(qx, qy, a0x, a0y, ax, ay)
         if not (near[0] <= x0 and near[1] <= y0 and x1 <= near[2] and y1 <= near[3]):
             return False, swept, 0, 0j, 0j, 0, 0.0  # the finder asks its index again
         for m in range(kept.shape[0]):
@@ -79,7 +72,9 @@ def common_substep(ax: float, ay: float, a0x: float, a0y: float, qx: float, qy: 
 
 
 def warm_up() -> None:
-    """Compile, or load from numba's cache, the kernel with the argument types of the rope's calls."""
+    """Compile, or load from numba's cache, the kernel with the argument types of the rope's calls
+    (and the swept box, which CornerFinder.first calls from Python too)."""
+    triangle_box(0.0, 0.0, 0.5, -0.5, 0.6, -0.5)
     pts = np.array(((0.6, -0.2), (5.0, 5.0)))
     for has_pivot in (False, True):
         common_substep(0.6, -0.5, 0.5, -0.5, 0.0, 0.0, 0.7, 0.78, True, np.array((-1.0, -1.0, 1.0, 1.0)),

@@ -117,15 +117,7 @@ class CornerFinder:
         if index is None:
             return None
         self.sweeps += 1
-        # the triangle's box (builtin min / max, written out: they cost more than the compares)
-        x0 = a0x if a0x < px else px
-        x0 = a1x if a1x < x0 else x0
-        x1 = a0x if a0x > px else px
-        x1 = a1x if a1x > x1 else x1
-        y0 = a0y if a0y < py else py
-        y0 = a1y if a1y < y0 else y0
-        y1 = a0y if a0y > py else py
-        y1 = a1y if a1y > y1 else y1
+        x0, y0, x1, y1 = triangle_box(px, py, a0x, a0y, a1x, a1y)
         e = self._empty
         if e is not None and e[0] <= x0 and e[1] <= y0 and x1 <= e[2] and y1 <= e[3]:
             return None  # inside a box known to hold no corner
@@ -199,6 +191,21 @@ class CornerFinder:
 
 
 EDGE = -2  # first_by_angle: a candidate on the old segment's line, for the solid cells to decide
+
+
+@kernel
+def triangle_box(px: float, py: float, a0x: float, a0y: float, a1x: float, a1y: float) -> tuple:
+    """The bounding box (x0, y0, x1, y1) of the triangle (p, a0, a1), each bound the first of the
+    points that reach it (builtin min and max, written out)."""
+    x0 = a0x if a0x < px else px
+    x0 = a1x if a1x < x0 else x0
+    x1 = a0x if a0x > px else px
+    x1 = a1x if a1x > x1 else x1
+    y0 = a0y if a0y < py else py
+    y0 = a1y if a1y < y0 else y0
+    y1 = a0y if a0y > py else py
+    y1 = a1y if a1y > y1 else y1
+    return x0, y0, x1, y1
 
 
 @kernel
