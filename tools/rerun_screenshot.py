@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -44,7 +45,31 @@ def _free_port(taken=()) -> int:
 def _rerun_exe() -> str:
     import rerun_cli
 
-    return os.path.join(os.path.dirname(rerun_cli.__file__), "rerun")  # the binary, not the wrapper
+    exe = os.path.join(os.path.dirname(rerun_cli.__file__), "rerun")  # the binary, not the wrapper
+    return exe if os.access(exe, os.X_OK) else shutil.which("rerun")
+
+
+def serve_web(rrd: Path, stderr=subprocess.DEVNULL) -> tuple[subprocess.Popen, int, int, str]:
+    """Serve ``rrd`` in the rerun CLI's web viewer, bound to 127.0.0.1 only, in a process group of
+    its own (``stop``). Returns (process, web viewer port, gRPC port, the viewer's URL)."""
+    web = _free_port()
+    grpc = _free_port({web})
+    proc = subprocess.Popen([_rerun_exe(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web),
+                             "--port", str(grpc), str(rrd)],
+                            stdout=subprocess.DEVNULL, stderr=stderr, stdin=subprocess.DEVNULL, text=True,
+                            start_new_session=True)
+    url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
+    return proc, web, grpc, url
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """End a process started by ``serve_web`` and its children: SIGTERM, SIGKILL after 10 s."""
+    os.killpg(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
 
 
 def record(scenario: str, at: float, rrd: Path) -> str:
@@ -69,15 +94,9 @@ def screenshot(rrd: Path, out: Path, rope_type: str, width: int, height: int) ->
 
     from rope_sim.adapters.rerun_log import AVATAR_COLOR, ROPE_COLORS
 
-    web = _free_port()
-    grpc = _free_port({web})
-    proc = subprocess.Popen([_rerun_exe(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web),
-                             "--port", str(grpc), str(rrd)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
-                            start_new_session=True)
+    proc, _, _, url = serve_web(rrd)
     try:
         time.sleep(2.0)
-        url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
             try:
@@ -102,12 +121,7 @@ def screenshot(rrd: Path, out: Path, rope_type: str, width: int, height: int) ->
             finally:
                 browser.close()
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        stop(proc)
 
 
 def main(argv=None) -> int:

@@ -515,6 +515,18 @@ def test_malformed_maps_raise_level_error(tmp_path, content, problem):
     assert str(err) == f"{path}: {err.problem}"
 
 
+def _load_counting(path, outcomes) -> None:
+    """Load a mutated map: it loads, or fails with a LevelError that names the file and is not
+    an internal error; count which."""
+    try:
+        load_level(path)
+        outcomes["ok"] += 1
+    except LevelError as err:
+        assert "unexpected" not in str(err), str(err)
+        assert str(path) in str(err)
+        outcomes["error"] += 1
+
+
 def test_mutated_maps_fail_only_with_specific_level_errors(tmp_path):
     # Random byte edits of valid maps: each either loads or raises a LevelError that names a
     # specific problem (never the loader's catch-all for unexpected exceptions).
@@ -537,13 +549,7 @@ def test_mutated_maps_fail_only_with_specific_level_errors(tmp_path):
             else:
                 b[pos:pos] = rng.choice([b"1", b"-", b'"', b"<", b"99999999999", b' rotation="5"'])
         path.write_bytes(bytes(b))
-        try:
-            load_level(path)
-            outcomes["ok"] += 1
-        except LevelError as err:
-            assert "unexpected" not in str(err), str(err)
-            assert str(path) in str(err)
-            outcomes["error"] += 1
+        _load_counting(path, outcomes)
     assert outcomes["error"] > 100  # the mutations do break maps
 
 
@@ -1193,13 +1199,7 @@ def test_mutated_json_maps_fail_only_with_specific_level_errors(tmp_path):
             elif isinstance(node, list) and node:
                 node[rng.randrange(len(node))] = json.loads(json.dumps(rng.choice(junk)))
         path.write_text(json.dumps(doc), encoding="utf-8")
-        try:
-            load_level(path)
-            outcomes["ok"] += 1
-        except LevelError as err:
-            assert "unexpected" not in str(err), str(err)
-            assert str(path) in str(err)
-            outcomes["error"] += 1
+        _load_counting(path, outcomes)
     assert outcomes["error"] > 100
 
 

@@ -8,10 +8,8 @@ The screenshot is kept in artifacts/browser_hang_still.png.
 """
 from __future__ import annotations
 
-import os
+import importlib.util
 import shutil
-import signal
-import socket
 import subprocess
 import time
 
@@ -20,21 +18,14 @@ import pytest
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _rerun_exe() -> str:
-    import rerun_cli
-
-    exe = os.path.join(os.path.dirname(rerun_cli.__file__), "rerun")  # the binary, not the wrapper
-    return exe if os.access(exe, os.X_OK) else shutil.which("rerun")
+def _screenshot_tool(repo_root):
+    """tools/rerun_screenshot.py, whose viewer start and stop the test shares."""
+    spec = importlib.util.spec_from_file_location("rerun_screenshot", repo_root / "tools" / "rerun_screenshot.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def _wait_listening(ports, proc, limit=60.0) -> list[str]:
@@ -67,21 +58,16 @@ def test_web_viewer_draws_the_hanging_avatar_upright(repo_root, artifacts_dir, c
     rrd = tmp_path / "hang.rrd"
     run(load_scenario(str(repo_root / "scenarios" / "hang_still.yaml")), [RerunObserver.to_file(rrd)])
 
-    web, grpc = _free_port(), _free_port()
-    while grpc == web:
-        grpc = _free_port()
-    proc = subprocess.Popen([_rerun_exe(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web),
-                             "--port", str(grpc), str(rrd)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
-                            start_new_session=True)
+    tool = _screenshot_tool(repo_root)
+    proc, web, grpc, url = tool.serve_web(rrd, stderr=subprocess.PIPE)
     shot = artifacts_dir / "browser_hang_still.png"
     try:
         bound = _wait_listening([web, grpc], proc)
         assert bound and all(a.startswith("127.0.0.1:") for a in bound), f"not loopback-only: {bound}"
-        url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
         with playwright.sync_playwright() as p:
             try:
-                browser = p.chromium.launch(executable_path=str(chromium_path), headless=True, args=CHROMIUM_ARGS)
+                browser = p.chromium.launch(executable_path=str(chromium_path), headless=True,
+                                            args=tool.CHROMIUM_ARGS)
             except Exception as e:  # noqa: BLE001 - only a browser that cannot start is a skip
                 pytest.skip(f"chromium at {chromium_path} could not be started: {e}")
             try:
@@ -102,12 +88,7 @@ def test_web_viewer_draws_the_hanging_avatar_upright(repo_root, artifacts_dir, c
             finally:
                 browser.close()
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        tool.stop(proc)
 
     assert img is not None
     # Only the world view (left part of the window) is examined: the plots use the same colours.
