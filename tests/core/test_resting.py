@@ -61,3 +61,50 @@ def test_level_objects_keep_the_frames_stepping(monkeypatch):
     world = scenes.hanging("rigid")
     monkeypatch.setattr(world, "objects", object())
     assert not world._frame_repeats(world.rope, 2)
+
+
+def _standing(skip: bool):
+    from rope_sim.core.level import load_level
+    from rope_sim.core.world import World
+    from rope_sim.paths import find_level
+
+    world = World(load_level(find_level("default")))
+    world.options.skip_rest = skip
+    return world
+
+
+def _avatar(world):
+    b = world.avatar.body
+    return (b.position.x, b.position.y, b.velocity.x, b.velocity.y, world.avatar.on_ground, world.t, world.steps)
+
+
+def test_a_sleeping_avatar_without_a_rope_skips_its_frames_with_the_stepped_result():
+    skipped, stepped = _standing(True), _standing(False)
+    for world in (skipped, stepped):
+        world.step(120)  # it lands, stands still and falls asleep (pymunk's 0.5 s)
+    assert skipped.avatar.body.is_sleeping and stepped.avatar.body.is_sleeping
+    assert skipped.rest_frames > 60 and stepped.rest_frames == 0
+    assert _avatar(skipped) == _avatar(stepped)
+    # walking, jumping and a fired rope wake it, with the same result as never having skipped
+    for world in (skipped, stepped):
+        world.set_input(1.0, 0.0)
+        world.step(30)
+        world.set_input(0.0, 0.0)
+        world.step(90)
+        world.set_input(0.0, 0.0, jump=True)
+        world.step(1)
+        world.set_input(0.0, 0.0)
+        world.step(120)
+    assert _avatar(skipped) == _avatar(stepped)
+    frames = skipped.rest_frames
+    skipped.avatar.body.velocity = (0.5, 0.0)  # a body moved from outside wakes the frame too
+    skipped.step()
+    assert skipped.rest_frames == frames
+
+
+def test_an_awake_avatar_keeps_stepping():
+    world = _standing(True)
+    world.options.allow_sleep = False
+    world._update_sleep()
+    world.step(120)
+    assert not world.avatar.body.is_sleeping and world.rest_frames == 0

@@ -62,7 +62,7 @@ class WorldOptions:
     merge_tiles: bool = True  # few merged static shapes instead of one per tile
     allow_sleep: bool = True  # a resting avatar (without a rope) may sleep
     corner_query: str = "grid"  # straight rope: 'grid' spatial query or 'scan' of all corners
-    skip_rest: bool = True  # a frame that would repeat the last one exactly (a rope at rest) is skipped
+    skip_rest: bool = True  # a frame that would repeat the last one exactly (a rope at rest, a sleeping avatar) is skipped
 
 
 class World:
@@ -350,17 +350,21 @@ class World:
             self._check_objects(objects)
 
     def _frame_repeats(self, rope, substeps: int) -> bool:
-        """Whether this frame would repeat the last one exactly, so stepping it changes nothing: a
-        chain at rest (every substep of the last frame reused its settled result, ropes/rest.py),
-        nothing held, reeled, fired or set since, no level objects (they move on their own), and
-        no body moved from outside. A frame depends on nothing else (not on the time)."""
-        if not (self.options.skip_rest and rope is not None and self.objects is None):
+        """Whether this frame would repeat the last one exactly, so stepping it changes nothing:
+        nothing held, reeled, fired or set since, no level objects (they move on their own), no
+        body moved from outside, and either a chain at rest (every substep of the last frame
+        reused its settled result, ropes/rest.py) or, without a rope, the avatar asleep (pymunk
+        steps no sleeping body, and its control sets nothing while no arrow is held). A frame
+        depends on nothing else (not on the time)."""
+        if not (self.options.skip_rest and self.objects is None):
             return False
         if self._actions or self._jump or self._move != (0.0, 0.0) or self._reel_rate != 0.0:
             return False
         last = self._last_frame
         if last[0] is not self._params or last[1] is not rope or last[2] is not self.avatar:
             return False
+        if rope is None:
+            return self.avatar.body.is_sleeping
         at_rest = getattr(rope, "at_rest", None)
         return at_rest is not None and at_rest(substeps)
 
