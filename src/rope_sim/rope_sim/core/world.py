@@ -62,7 +62,7 @@ class WorldOptions:
     merge_tiles: bool = True  # few merged static shapes instead of one per tile
     allow_sleep: bool = True  # a resting avatar (without a rope) may sleep
     corner_query: str = "grid"  # straight rope: 'grid' spatial query or 'scan' of all corners
-    skip_rest: bool = True  # a frame that would repeat the last one exactly (a rope at rest, a sleeping avatar) is skipped
+    skip_rest: bool = True  # a frame that would repeat the last one exactly is skipped (rope at rest, avatar asleep)
 
 
 class World:
