@@ -292,7 +292,11 @@ def test_quick_run_writes_results_outside_the_committed_ones_and_holds_the_invar
     assert len(default) == 3 and all(r["mark"] != "exploded" for r in default), default
     sp = list(csv.DictReader(open(out / "speed.csv")))
     parts = {r["part"] for r in sp}
-    assert parts == {"demos", "chains", "startup", "sim"}, parts
+    assert parts == {"demos", "chains", "resting", "startup", "sim"}, parts
+    resting = {r["variant"]: r for r in sp if r["part"] == "resting"}
+    assert set(resting) == {"spring", "rigid"}
+    # the hanging rope came to rest (its frames are skipped) and holds the avatar's weight
+    assert all(float(r["skipped_share"]) > 0.5 and float(r["weight_off"]) < 1e-3 for r in resting.values()), resting
     demos = {(r["case"], r["variant"]) for r in sp if r["part"] == "demos"}
     assert demos == {(f"demo_{k}", v) for k in ("spring", "rigid", "straight") for v in ("headless", "with .rrd")}
     assert all(float(r["rtf"]) > 0 for r in sp if r["part"] in ("demos", "chains"))

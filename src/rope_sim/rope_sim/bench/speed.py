@@ -8,6 +8,9 @@
   World's per-frame glue (``CoreSim(bare=True)``); ours inside the World is reported beside it;
 - ``startup``: import + warm-up wall time of a fresh process with an empty ``NUMBA_CACHE_DIR``
   (first start: compiles), again with the same directory (cached start), and with the JIT off;
+- ``resting``: a rope hanging still (``scenes.hanging``, settled for REST_SETTLE_S) against the
+  same rope swinging (``scenes.pendulum``), side by side inside the World, spring and rigid: the
+  cost ratio, and the tension the resting rope holds against the avatar's weight;
 - ``sim``: the ``sim`` node's CPU share and achieved real-time factor (``speed_sim.py``).
 """
 from __future__ import annotations
@@ -36,6 +39,9 @@ GOAL_DEMO_RTF, GOAL_DEMO_RTF_RRD = 200.0, 60.0
 GOAL_CHAIN_RATIO = 1.5  # our chain / the PinJoint chain, at 50 and 200 links
 GOAL_FINE_RTF = 25.0
 GOAL_COMPILE_S, GOAL_CACHED_S = 20.0, 1.0
+GOAL_REST_RATIO = 0.3  # a rope hanging still / the same rope swinging, per frame
+REST_WEIGHT_TOL = 1e-4  # |tension / weight - 1| of the resting rope: the settling projection's accuracy
+REST_SETTLE_S = 10.0  # s the hanging rope settles before it is timed
 
 
 def warm_up(kinds=KINDS) -> str:
@@ -123,6 +129,27 @@ def chains(quick: bool) -> list[dict]:
     return rows
 
 
+def resting(quick: bool) -> list[dict]:
+    """µs per frame of a rope hanging still against the same rope swinging, side by side."""
+    from .scaling import side_by_side
+
+    rows = []
+    for kind in R.progress(("spring", "rigid"), "speed: resting", quiet=True):
+        rest, swing = scenes.hanging(kind), scenes.pendulum(kind)
+        rate = rest.params["physics.rate"]
+        settle = int(round(REST_SETTLE_S * rate))
+        rest.step(settle)
+        skipped = rest.rest_frames
+        t = side_by_side({"resting": rest.step, "swinging": swing.step}, frames=60, k=4 if quick else 10)
+        weight = rest.avatar.mass * abs(rest.space.gravity[1])
+        rows.append({"part": "resting", "case": f"{kind}, 6 m, {rate} Hz x {rest.params['physics.substeps']}",
+                     "variant": kind, "us_resting": t["resting"] * 1e6, "us_swinging": t["swinging"] * 1e6,
+                     "ratio": t["resting"] / t["swinging"], "tension_weight": rest.rope.tension / weight,
+                     "weight_off": abs(rest.rope.tension / weight - 1.0),
+                     "skipped_share": (rest.rest_frames - skipped) / max(1, rest.steps - settle)})
+    return rows
+
+
 # --------------------------------------------------------------------------------------------
 _START = """
 import json, os, time
@@ -172,6 +199,8 @@ def _part(part: str, quick: bool, scratch: Path) -> list[dict]:
         return chains(quick)
     if part == "startup":
         return startup(quick)
+    if part == "resting":
+        return resting(quick)
     if part == "sim":
         from . import speed_sim
 
@@ -179,7 +208,10 @@ def _part(part: str, quick: bool, scratch: Path) -> list[dict]:
     raise KeyError(part)
 
 
-def run(out_dir, quick: bool = False, quiet: bool = False, parts=("demos", "chains", "startup", "sim")) -> dict:
+PARTS = ("demos", "chains", "resting", "startup", "sim")
+
+
+def run(out_dir, quick: bool = False, quiet: bool = False, parts=PARTS) -> dict:
     rows: list[dict] = []
     how = warm_up()
     with tempfile.TemporaryDirectory(prefix="rope_sim_speed_") as tmp:
@@ -216,6 +248,13 @@ def checks(rows: list[dict]) -> list[dict]:
             out.append({"check": f"{r['variant']} chain / PinJoint chain, {r['case']}", "value": r["vs_pin"],
                         "limit": f"<= {GOAL_CHAIN_RATIO:g}", "met": r["vs_pin"] <= GOAL_CHAIN_RATIO, "timing": True,
                         "note": f"{r['us_per_frame']:.3g} µs/frame, {r.get('mean_substeps', math.nan):.3g} substeps"})
+    for r in (r for r in rows if r["part"] == "resting"):
+        out.append({"check": f"resting / swinging rope, {r['case']}: cost per frame", "value": r["ratio"],
+                    "limit": f"<= {GOAL_REST_RATIO:g}", "met": r["ratio"] <= GOAL_REST_RATIO, "timing": True,
+                    "note": f"{r['us_resting']:.3g} against {r['us_swinging']:.3g} µs/frame"})
+        off = r["weight_off"]
+        out.append({"check": f"resting rope, {r['case']}: |tension / weight − 1|", "value": off,
+                    "limit": f"<= {REST_WEIGHT_TOL:g}", "met": off <= REST_WEIGHT_TOL})
     st = {r["variant"]: r for r in rows if r["part"] == "startup"}
     if st:
         first, cached = st["first start (empty cache)"], st["cached start"]
@@ -254,6 +293,13 @@ def markdown(rows: list[dict], how: str) -> str:
                   R.md_table(c, ["case", "variant", "us_per_frame", "rtf", "vs_pin", "vs_box2d", "mean_substeps"],
                              ["case", "engine", "µs/frame", "real-time factor", "/ PinJoint", "/ Box2D",
                               "substeps/frame"]), ""]
+    rs = [r for r in rows if r["part"] == "resting"]
+    if rs:
+        lines += [f"A rope hanging still (settled {REST_SETTLE_S:g} s) against the same rope swinging from 60°, "
+                  "side by side inside the World, µs per frame (min over alternating chunks):", "",
+                  R.md_table(rs, ["case", "us_resting", "us_swinging", "ratio", "weight_off", "skipped_share"],
+                             ["rope", "resting", "swinging", "resting / swinging", "|tension / weight − 1|",
+                              "share of frames skipped"]), ""]
     s = [r for r in rows if r["part"] == "startup"]
     if s:
         lines += [f"Start-up ({s[0]['case']}): import + warm-up in a fresh process, and the whole process:", "",
