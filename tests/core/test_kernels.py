@@ -71,9 +71,11 @@ def recorded():
     scenes_run(0.1)
     mp = pytest.MonkeyPatch()
     calls = {name: [] for name in ("gauss_newton", "closest", "project", "damp", "restore_swing", "push_out",
-                                   "chain_substep", "contact_rounds")}
+                                   "mirrored_substep", "chain_substep", "contact_rounds")}
     # The chain rope's substep runs as one kernel calling the others; its own source run as Python
     # calls them through their modules, so the recorders below see their inputs too.
+    mp.setattr(stk, "mirrored_substep", jit.python_version(stk.mirrored_substep))
+    _record(mp, stk, "mirrored_substep", calls["mirrored_substep"])
     mp.setattr(stk, "chain_substep", jit.python_version(stk.chain_substep))
     _record(mp, stk, "chain_substep", calls["chain_substep"])
     _record(mp, stk, "contact_rounds", calls["contact_rounds"], every=3)  # (a chain over a peg)
@@ -110,11 +112,12 @@ def _same(a, b, scale=1.0):
 
 
 @pytest.mark.parametrize("name", ["gauss_newton", "closest", "project", "damp", "restore_swing", "push_out",
-                                  "chain_substep", "contact_rounds"])
+                                  "mirrored_substep", "chain_substep", "contact_rounds"])
 def test_each_kernel_matches_its_python_source_on_recorded_inputs(recorded, name):
     k = {"gauss_newton": ck.gauss_newton, "closest": sk.closest, "project": sk.project, "damp": mk.damp,
          "restore_swing": mk.restore_swing, "push_out": contact.push_out_kernel,
-         "chain_substep": stk.chain_substep, "contact_rounds": stk.contact_rounds}[name]
+         "mirrored_substep": stk.mirrored_substep, "chain_substep": stk.chain_substep,
+         "contact_rounds": stk.contact_rounds}[name]
     for args in recorded[name]:
         a1, a2 = [_copy(x) for x in args], [_copy(x) for x in args]
         got = k(*a1)

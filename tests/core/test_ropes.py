@@ -363,6 +363,7 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
         calls = {"gn": 0, "passes": 0}
         orig = chain_solver.project_chain  # (the chain rope's projection: Gauss-Newton, then full Newton)
         orig_substep = substep_kernels.chain_substep
+        orig_mirrored = substep_kernels.mirrored_substep
 
         def counted(*a, **k):
             out = orig(*a, **k)
@@ -376,8 +377,15 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
             calls["passes"] += out[3]
             return out
 
+        def counted_mirrored(*a):  # (the same, gathering from pymunk's rows itself)
+            out = orig_mirrored(*a)
+            calls["gn"] += 1
+            calls["passes"] += out[2]
+            return out
+
         monkeypatch.setattr(chain_solver, "project_chain", counted)
         monkeypatch.setattr(substep_kernels, "chain_substep", counted_substep)
+        monkeypatch.setattr(substep_kernels, "mirrored_substep", counted_mirrored)
         world = scenes.pendulum("spring", 10.0, 60.0, {"rope.segment_length": 0.1})
         world.rope.ctx.options = RopeOptions(adaptive_share=adaptive)
         stretch = 0.0
@@ -387,6 +395,7 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
         p = world.rope.points()
         monkeypatch.setattr(chain_solver, "project_chain", orig)
         monkeypatch.setattr(substep_kernels, "chain_substep", orig_substep)
+        monkeypatch.setattr(substep_kernels, "mirrored_substep", orig_mirrored)
         return calls, p, stretch, world.rope._gn_passes
 
     fixed, p0, s0, share0 = run(False)

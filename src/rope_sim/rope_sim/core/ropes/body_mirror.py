@@ -82,6 +82,15 @@ class BodyMirror:
 
     def read(self, anchor_z: complex, anchor_v: complex) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities, as complex arrays x + iy: the anchor, then the chosen bodies."""
+        fresh = self.rows()
+        m = self._index.shape[0]
+        x, v = np.empty(m, dtype=np.complex128), np.empty(m, dtype=np.complex128)
+        gather(fresh, self.data, self._index, anchor_z, anchor_v, x, v)
+        return x, v
+
+    def rows(self) -> np.ndarray:
+        """Every body's (px, py, vx, vy) rows in pymunk's native order, with the index and the write
+        buffer made current for them: ``gather``'s input (``read``, or a kernel that gathers itself)."""
         if self._ids_all is None:
             self._reindex()
         fresh = self._fetch()
@@ -94,7 +103,12 @@ class BodyMirror:
             self.data, self._out = self._buffers.write(count)
             self._index[0] = count
             self._set = _request(self._out)
-        return gather(fresh, self.data, self._index, anchor_z, anchor_v)
+        return fresh
+
+    @property
+    def index(self) -> np.ndarray:
+        """Where each point's row is: the anchor's (the write buffer's extra row) first, then the chosen bodies'."""
+        return self._index
 
     def _fetch(self) -> np.ndarray:
         """Every body's (px, py, vx, vy) rows, in pymunk's native order (a view of the read buffer)."""
@@ -126,6 +140,10 @@ class BodyMirror:
     def write(self, z: np.ndarray, v: np.ndarray) -> None:
         """Write back the bodies' rows of ``z``, ``v`` (as read: the anchor first, not written)."""
         scatter(self.data, self._index, z, v)
+        self.push()
+
+    def push(self) -> None:
+        """Hand the write buffer ``data`` to pymunk (``write``, or after a kernel scattered into it)."""
         arr = self._out._float_arr  # (as pymunk.batch.set_space_bodies: iterate from the first row)
         num = arr.num
         arr.num = 0
@@ -133,22 +151,26 @@ class BodyMirror:
         arr.num = num
 
 
+def space_gravity(space: pymunk.Space) -> tuple[float, float]:
+    """The space's gravity, through Chipmunk's accessor (``Space.gravity`` builds a Vec2d each read)."""
+    g = pb.lib.cpSpaceGetGravity(space._space)
+    return g.x, g.y
+
+
 @kernel
-def gather(fresh, data, index, anchor_z, anchor_v):
+def gather(fresh, data, index, anchor_z, anchor_v, x, v):
     """Copy every body's (px, py, vx, vy) row ``fresh`` into the write buffer ``data`` (so the
-    bodies the rope does not move are written back as they were) and return the complex
-    positions and velocities of rows ``index[1:]``, after the anchor's."""
+    bodies the rope does not move are written back as they were) and the positions and velocities
+    of rows ``index[1:]`` into the complex ``x[1:]``, ``v[1:]``, after the anchor's (filled in place:
+    a returned array costs numba more to hand back than the copy)."""
     for i in range(fresh.shape[0]):
         for j in range(4):
             data[i, j] = fresh[i, j]
-    m = index.shape[0]
-    x, v = np.empty(m, dtype=np.complex128), np.empty(m, dtype=np.complex128)
     x[0], v[0] = anchor_z, anchor_v
-    for k in range(1, m):
+    for k in range(1, index.shape[0]):
         r = index[k]
         x[k] = complex(data[r, 0], data[r, 1])
         v[k] = complex(data[r, 2], data[r, 3])
-    return x, v
 
 
 @kernel

@@ -27,7 +27,7 @@ import pymunk
 
 from . import chain_solver, substep_kernels
 from .base import ROPE_FILTER, Anchor, Rope, RopeContext
-from .body_mirror import BodyMirror
+from .body_mirror import BodyMirror, space_gravity
 from .rest import RestMemo
 from .coupling import apply_correction, is_dynamic, point_inverse_mass
 from .grip import holds
@@ -113,6 +113,7 @@ class ChainRope(Rope):
         self._masses: tuple = (None, np.zeros(0))  # (inverse masses they were made from, masses)
         self._summary_of: tuple = (None, None, None)  # (x, v, their state_summary)
         self._rest_sum: tuple = (None, 0.0)  # (rest, its sum)
+        self._scratch = (np.zeros(0, dtype=np.complex128),) * 2  # mirrored_substep's x, v as pymunk left them
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -203,11 +204,19 @@ class ChainRope(Rope):
         if self.method == "explicit":
             self._x, self._v = self._gather()
             return
-        x, v = self._gather()
         grip = self.ctx.grip()  # N the avatar's feet hold now (0: not standing still on the ground)
-        gravity = self.ctx.space.gravity  # (read once a substep: pymunk builds a Vec2d each time)
-        # (not for an avatar standing on the ground: its feet, not the rope, set where it rests)
-        settling = abs(v[-1]) < SETTLE_SPEED and grip == 0.0
+        gravity = space_gravity(self.ctx.space)
+        done = None
+        if grip == 0.0 and self.rest_memo.empty and not self._dynamic_anchor and len(self.rest) > 1:
+            # the common substep, in one compiled call from pymunk's rows to pymunk's rows
+            raw = self._mirrored_substep(h, gravity)
+            if raw is None:
+                return
+            x, v, settling, done = raw
+        else:
+            x, v = self._gather()
+            # (not for an avatar standing on the ground: its feet, not the rope, set where it rests)
+            settling = abs(v[-1]) < SETTLE_SPEED and grip == 0.0
         # what a resting substep depends on: only to recall the stored one or to store this one
         key = self._rest_key(h, grip, gravity) if settling or not self.rest_memo.empty else None
         if key is None and not self.rest_memo.empty:
@@ -225,9 +234,8 @@ class ChainRope(Rope):
         # now, not one substep late (a rope started at rest on its equilibrium stays there).
         g = self._pending_gravity(h, gravity)
         v_in, v_in0 = v, v[0]
-        done = None
-        # the common substep, in one compiled call (a single segment projects as the straight rope's)
-        if grip == 0.0 and not self._dynamic_anchor and len(self.rest) > 1:
+        # the common substep in one compiled call, as above (a single segment projects as the straight rope's)
+        if done is None and grip == 0.0 and not self._dynamic_anchor and len(self.rest) > 1:
             done = self._substep_kernel(x, v, g, w, alpha_t, h, exact)
             if done[0] == substep_kernels.DONE:
                 _, xn, v, lam = done
@@ -258,6 +266,59 @@ class ChainRope(Rope):
         if key is not None and settling and self._converged and w is self._w:
             # (within a tenth of what the settling projection resolves, as a force per unit mass)
             self.rest_memo.store(key, x, v_in, xn, v, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
+
+    def _mirrored_substep(self, h: float, gravity: tuple[float, float]) -> tuple | None:
+        """The common substep (an anchor that is not dynamic, no feet on the ground, no resting
+        substep kept, two segments or more) by substep_kernels.mirrored_substep, which gathers the
+        state from pymunk's rows and scatters the result back itself. None when it finished the
+        substep, else (x, v as pymunk left them, settling, (RAW, xn, λ, passes, converged) of its
+        first projection) for post_substep to carry on from."""
+        mirror = self.mirror
+        fresh = mirror.rows()
+        count = len(self._w)
+        x, v = self._scratch
+        if x.shape[0] != count:
+            x, v = self._scratch = np.empty(count, dtype=np.complex128), np.empty(count, dtype=np.complex128)
+        if self._static_anchor is not None:
+            za, va = self._static_anchor, 0j
+        else:
+            a, vv = self.anchor.world(), self.anchor.velocity()
+            za, va = complex(a[0], a[1]), complex(vv[0], vv[1])
+        xn, vn = np.empty(count, dtype=np.complex128), np.empty(count, dtype=np.complex128)
+        w = self._weights()
+        g = self._pending_gravity(h, gravity)
+        lam = np.zeros(len(self.rest))
+        iterations = int(self.ctx.params()["physics.iterations"])
+        share = self._gn_passes
+        restore = self._static_anchor is not None and w[-1] > 0.0 and self._calm + 1 > CALM_SUBSTEPS
+        blocks = self.ctx.blocks
+        if blocks is None:
+            cand = _NO_CANDIDATES
+        else:
+            cand = blocks.candidates(count, self._radii, self._movable) or _UNKNOWN_CANDIDATES
+        damped = self.compliant and self._damping > 0.0
+        b_h = self._damping_h(h) if damped else _NO_DAMPING
+        settle_exact = SETTLE_ACCEL * h * h  # (the settling projection's: off the closest point by at most this)
+        status, settling, passes, converged, first, unsettled, tension_a, tension_b = substep_kernels.mirrored_substep(
+            fresh, mirror.data, mirror.index, za, va, x, v, SETTLE_SPEED, settle_exact, xn, vn, g, h, w, self.rest,
+            self._compliance(h), lam, iterations, TOLERANCE * self.spacing, share, chain_solver.REAIM_MAX_PASSES,
+            restore, self._x, cand[1], self._movable, _rows(blocks), cand[0], cand[3], b_h, damped, CONTACT_ROUNDS,
+            chain_solver.GAUSS_NEWTON_PASSES, HARD_GN_PASSES, self._stiffness, self.compliant)
+        if status != substep_kernels.DONE:
+            return x.copy(), v.copy(), settling, (status, xn, lam, passes, converged)
+        mirror.push()
+        self._x, self._v = xn, vn
+        self.passes, self._converged = first, True
+        self._count_first_round(share, iterations, settle_exact if settling else 0.0)
+        self.passes, self._converged = passes, converged  # (the last contact round's, if any)
+        if unsettled:
+            self._calm = 0
+        self.anchor_tension, self.tension = tension_a, tension_b
+        if settling and self._converged:
+            key = self._rest_key(h, 0.0, gravity)
+            if key is not None:
+                self.rest_memo.store(key, x, v, xn, vn, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
+        return None
 
     def _substep_kernel(self, x, v, g, w, alpha_t, h, exact) -> tuple:
         """The substep by substep_kernels.chain_substep: (DONE, xn, v, λ) when it finished it,

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import kernel
+from . import body_mirror as bm
 from . import chain_kernels as ck
 from . import contact
 from . import motion_kernels as mk
@@ -122,6 +123,42 @@ def chain_substep(x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, sha
                     xr = xc
     vn = mk.projected_velocities(vf, xr, xp, w, h, b_h, damped)
     return DONE, xr.view(np.complex128), vn.view(np.complex128), passes, converged, first, unsettled
+
+
+@kernel
+def mirrored_substep(fresh, data, index, anchor_z, anchor_v, x, v, settle_speed, settle_exact, xn, vn, g, h, w,
+                     rest, alpha_t, lam, iterations, tol, share, reaim_max, restore, start, rad, movable, blocks,
+                     idx, box, b_h, damped, rounds, later_share, other_share, stiffness, compliant):
+    """``chain_substep`` from pymunk's rows to pymunk's rows, in one call (BodyMirror's buffers):
+    gathers the state from ``fresh`` into ``x``, ``v`` (body_mirror.gather, ``index`` and the write
+    buffer ``data`` as BodyMirror keeps them), solves the substep, the settling projection
+    (``exact`` = ``settle_exact``) when the avatar end is slower than ``settle_speed``, with the
+    point masses made from ``w`` when ``restore``, and leaves its positions and velocities in
+    ``xn``, ``vn`` (at RAW: the first projection's and ``v``). At DONE it also scatters them into
+    ``data`` and finds the end tensions. Returns (status, settling, passes, converged, first
+    round's passes, any later round unconverged, anchor end tension, avatar end tension); the
+    tensions are 0 unless DONE. Writing into arrays the caller made, rather than returning new
+    ones, spares numba making Python arrays of them."""
+    bm.gather(fresh, data, index, anchor_z, anchor_v, x, v)
+    end = v[v.shape[0] - 1]
+    settling = np.hypot(end.real, end.imag) < settle_speed  # (numpy's abs of a complex: the C hypot)
+    exact = settle_exact if settling else 0.0
+    m = np.ones(1)
+    if restore:  # (ChainRope._point_masses: 0 for the anchor)
+        m = np.empty(w.shape[0])
+        m[0] = 0.0
+        for i in range(1, w.shape[0]):
+            m[i] = 1.0 / w[i]
+    status, xr, vr, passes, converged, first, unsettled = chain_substep(
+        x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, share, reaim_max, restore, m, start, rad,
+        movable, blocks, idx, box, b_h, damped, rounds, later_share, other_share)
+    xn[:] = xr
+    vn[:] = vr
+    if status != DONE:
+        return status, settling, passes, converged, first, unsettled, 0.0, 0.0
+    bm.scatter(data, index, xn, vn)
+    tension_a, tension_b = end_tensions(xn, lam, rest, stiffness, h, compliant)
+    return status, settling, passes, converged, first, unsettled, tension_a, tension_b
 
 
 @kernel
