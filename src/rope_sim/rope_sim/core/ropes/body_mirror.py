@@ -17,6 +17,7 @@ _FIELDS = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
 # the mirror makes its requests once and runs the same native iteration (pymunk.batch's own calls)
 _GET = pb.ffi.addressof(pb.lib, "pmSpaceBodyGetIteratorFuncBatched")
 _SET = pb.ffi.addressof(pb.lib, "pmSpaceBodySetIteratorFuncBatched")
+_EACH_BODY = pb.lib.cpSpaceEachBody
 
 
 def _request(buf: pb.Buffer):
@@ -67,7 +68,6 @@ class BodyMirror:
         self.space = space
         self._buffers = buffers
         self._read = buffers.read
-        self._ids_all: np.ndarray | None = None
         self._want: np.ndarray = np.zeros(0, dtype=np.int64)
         self._index: np.ndarray = np.zeros(0, dtype=np.intp)  # the anchor row first, then the bodies
         self.data = np.zeros((1, 4))  # all bodies + the anchor row: px, py, vx, vy
@@ -75,10 +75,14 @@ class BodyMirror:
         self._get = _request(self._read)
         self._set = None
         self._view: tuple | None = None  # (native pointer, count, numpy view) of the read buffer
+        self._count_all = -1  # bodies in the space when the index was made (-1: make it)
+        self._space_ptr = space._space
+        self._read_arr = self._read._float_arr
+        self._set_arr = None
 
     def choose(self, bodies: list[pymunk.Body]) -> None:
         self._want = np.array([b.id for b in bodies], dtype=np.int64)
-        self._ids_all = None
+        self._count_all = -1  # (rows() indexes again)
 
     def read(self, anchor_z: complex, anchor_v: complex) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities, as complex arrays x + iy: the anchor, then the chosen bodies."""
@@ -91,11 +95,10 @@ class BodyMirror:
     def rows(self) -> np.ndarray:
         """Every body's (px, py, vx, vy) rows in pymunk's native order, with the index and the write
         buffer made current for them: ``gather``'s input (``read``, or a kernel that gathers itself)."""
-        if self._ids_all is None:
-            self._reindex()
         fresh = self._fetch()
-        if fresh.shape[0] != self._ids_all.shape[0]:
-            # a body was added or woke up elsewhere in the space: the native order changed
+        if fresh.shape[0] != self._count_all:
+            # the rope chose its bodies again, or a body was added or woke up elsewhere in the
+            # space: the native order changed
             self._reindex()
             fresh = self._fetch()
         count = fresh.shape[0]
@@ -103,6 +106,7 @@ class BodyMirror:
             self.data, self._out = self._buffers.write(count)
             self._index[0] = count
             self._set = _request(self._out)
+            self._set_arr = self._out._float_arr
         return fresh
 
     @property
@@ -112,17 +116,16 @@ class BodyMirror:
 
     def _fetch(self) -> np.ndarray:
         """Every body's (px, py, vx, vy) rows, in pymunk's native order (a view of the read buffer)."""
-        buf = self._read
-        fa = buf._float_arr
+        fa = self._read_arr
         fa.num = 0
-        buf._int_arr.num = 0
-        pb.lib.cpSpaceEachBody(self.space._space, _GET, self._get)
+        self._read._int_arr.num = 0
+        _EACH_BODY(self._space_ptr, _GET, self._get)
         # the same native array with the same count as last time: the same view (making one costs
         # more than the read)
         ptr, num = fa.arr, fa.num
         view = self._view
         if view is None or view[1] != num or view[0] != ptr:
-            view = self._view = (ptr, num, np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4))
+            view = self._view = (ptr, num, np.frombuffer(self._read.float_buf(), dtype=np.float64).reshape(-1, 4))
         return view[2]
 
     def _reindex(self) -> None:
@@ -132,7 +135,7 @@ class BodyMirror:
         pb.get_space_bodies(self.space, pb.BodyFields.BODY_ID, buf)
         ids = np.frombuffer(buf.int_buf(), dtype=np.int64).copy()
         buf.clear()
-        self._ids_all = ids
+        self._count_all = len(ids)
         where = {int(i): k for k, i in enumerate(ids)}
         # A chosen body missing here would be asleep: nothing sleeps while a rope exists.
         self._index = np.array([len(ids)] + [where[int(i)] for i in self._want], dtype=np.intp)
@@ -144,10 +147,10 @@ class BodyMirror:
 
     def push(self) -> None:
         """Hand the write buffer ``data`` to pymunk (``write``, or after a kernel scattered into it)."""
-        arr = self._out._float_arr  # (as pymunk.batch.set_space_bodies: iterate from the first row)
+        arr = self._set_arr  # (as pymunk.batch.set_space_bodies: iterate from the first row)
         num = arr.num
         arr.num = 0
-        pb.lib.cpSpaceEachBody(self.space._space, _SET, self._set)
+        _EACH_BODY(self._space_ptr, _SET, self._set)
         arr.num = num
 
 

@@ -27,6 +27,7 @@ import pymunk
 
 from . import chain_solver, substep_kernels
 from .base import ROPE_FILTER, Anchor, Rope, RopeContext
+from .body_io import get_mass
 from .body_mirror import BodyMirror, space_gravity
 from .rest import RestMemo
 from .coupling import apply_correction, is_dynamic, point_inverse_mass
@@ -114,6 +115,7 @@ class ChainRope(Rope):
         self._summary_of: tuple = (None, None, None)  # (x, v, their state_summary)
         self._rest_sum: tuple = (None, 0.0)  # (rest, its sum)
         self._scratch = (np.zeros(0, dtype=np.complex128),) * 2  # mirrored_substep's x, v as pymunk left them
+        self._plan: tuple = (None,) * 9  # _make_plan's
 
     # --- bodies -------------------------------------------------------------------
     def _add_node(self, index: int, pos, vel) -> None:
@@ -275,34 +277,38 @@ class ChainRope(Rope):
         first projection) for post_substep to carry on from."""
         mirror = self.mirror
         fresh = mirror.rows()
-        count = len(self._w)
         x, v = self._scratch
+        count = len(self._w)
         if x.shape[0] != count:
             x, v = self._scratch = np.empty(count, dtype=np.complex128), np.empty(count, dtype=np.complex128)
-        if self._static_anchor is not None:
-            za, va = self._static_anchor, 0j
+        static = self._static_anchor
+        if static is not None:
+            za, va = static, 0j
         else:
             a, vv = self.anchor.world(), self.anchor.velocity()
             za, va = complex(a[0], a[1]), complex(vv[0], vv[1])
         xn, vn = np.empty(count, dtype=np.complex128), np.empty(count, dtype=np.complex128)
-        w = self._weights()
+        w = self._w  # (_weights: the anchor's 0 stays, as the anchor is not dynamic)
+        inv_mass = 1.0 / get_mass(self.ctx.avatar._body)  # (avatar.mass is a live parameter)
+        w[-1] = inv_mass
         g = self._pending_gravity(h, gravity)
         lam = np.zeros(len(self.rest))
         iterations = int(self.ctx.params()["physics.iterations"])
         share = self._gn_passes
-        restore = self._static_anchor is not None and w[-1] > 0.0 and self._calm + 1 > CALM_SUBSTEPS
+        restore = static is not None and inv_mass > 0.0 and self._calm + 1 > CALM_SUBSTEPS
         blocks = self.ctx.blocks
         if blocks is None:
             cand = _NO_CANDIDATES
         else:
             cand = blocks.candidates(count, self._radii, self._movable) or _UNKNOWN_CANDIDATES
-        damped = self.compliant and self._damping > 0.0
-        b_h = self._damping_h(h) if damped else _NO_DAMPING
-        settle_exact = SETTLE_ACCEL * h * h  # (the settling projection's: off the closest point by at most this)
+        plan = self._plan
+        if plan[0] != h or plan[1] is not self.rest or plan[2] != self._stiffness or plan[3] != self._damping:
+            plan = self._make_plan(h)
+        settle_exact = plan[4]
         status, settling, passes, converged, first, unsettled, tension_a, tension_b = substep_kernels.mirrored_substep(
             fresh, mirror.data, mirror.index, za, va, x, v, SETTLE_SPEED, settle_exact, xn, vn, g, h, w, self.rest,
-            self._compliance(h), lam, iterations, TOLERANCE * self.spacing, share, chain_solver.REAIM_MAX_PASSES,
-            restore, self._x, cand[1], self._movable, _rows(blocks), cand[0], cand[3], b_h, damped, CONTACT_ROUNDS,
+            plan[5], lam, iterations, plan[6], share, chain_solver.REAIM_MAX_PASSES, restore, self._x, cand[1],
+            self._movable, _rows(blocks), cand[0], cand[3], plan[7], plan[8], CONTACT_ROUNDS,
             chain_solver.GAUSS_NEWTON_PASSES, HARD_GN_PASSES, self._stiffness, self.compliant)
         if status != substep_kernels.DONE:
             return x.copy(), v.copy(), settling, (status, xn, lam, passes, converged)
@@ -319,6 +325,14 @@ class ChainRope(Rope):
             if key is not None:
                 self.rest_memo.store(key, x, v, xn, vn, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
         return None
+
+    def _make_plan(self, h: float) -> tuple:
+        """mirrored_substep's arguments that change only with the step, EA, the damping or the rest
+        lengths: (h, rest, EA, damping, settling tolerance, α̃, length tolerance, h·b, damped)."""
+        damped = self.compliant and self._damping > 0.0
+        self._plan = (h, self.rest, self._stiffness, self._damping, SETTLE_ACCEL * h * h, self._compliance(h),
+                      TOLERANCE * self.spacing, self._damping_h(h) if damped else _NO_DAMPING, damped)
+        return self._plan
 
     def _substep_kernel(self, x, v, g, w, alpha_t, h, exact) -> tuple:
         """The substep by substep_kernels.chain_substep: (DONE, xn, v, λ) when it finished it,
