@@ -182,9 +182,8 @@ class ChainRope(Rope):
 
     # --- stepping -------------------------------------------------------------------
     def pre_substep(self, h: float) -> None:
-        d = self._reel_share()  # (adds or removes points: before pymunk steps them)
-        if d is not None:
-            self._set_rest(self._rest_total() + d)
+        if self._reel_steps > 0:  # (adds or removes points: before pymunk steps them)
+            self._set_rest(self._rest_total() + self._reel_share())
         if self._dynamic_anchor:
             va = self.anchor.velocity()
             self._anchor_v0 = complex(va[0], va[1])
@@ -305,7 +304,8 @@ class ChainRope(Rope):
         if plan[0] != h or plan[1] is not self.rest or plan[2] != self._stiffness or plan[3] != self._damping:
             plan = self._make_plan(h)
         settle_exact = plan[4]
-        status, settling, passes, converged, first, unsettled, tension_a, tension_b = substep_kernels.mirrored_substep(
+        run = substep_kernels.mirrored_substep
+        status, settling, passes, converged, first, unsettled, tension_a, tension_b, summary = run(
             fresh, mirror.data, mirror.index, za, va, x, v, SETTLE_SPEED, settle_exact, xn, vn, g, h, w, self.rest,
             plan[5], lam, iterations, plan[6], share, chain_solver.REAIM_MAX_PASSES, restore, self._x, cand[1],
             self._movable, _rows(blocks), cand[0], cand[3], plan[7], plan[8], CONTACT_ROUNDS,
@@ -314,6 +314,7 @@ class ChainRope(Rope):
             return x.copy(), v.copy(), settling, (status, xn, lam, passes, converged)
         mirror.push()
         self._x, self._v = xn, vn
+        self._summary_of = (xn, vn, summary)  # (state_summary's, for this frame's fault check and substep count)
         self.passes, self._converged = first, True
         self._count_first_round(share, iterations, settle_exact if settling else 0.0)
         self.passes, self._converged = passes, converged  # (the last contact round's, if any)

@@ -135,10 +135,11 @@ def mirrored_substep(fresh, data, index, anchor_z, anchor_v, x, v, settle_speed,
     (``exact`` = ``settle_exact``) when the avatar end is slower than ``settle_speed``, with the
     point masses made from ``w`` when ``restore``, and leaves its positions and velocities in
     ``xn``, ``vn`` (at RAW: the first projection's and ``v``). At DONE it also scatters them into
-    ``data`` and finds the end tensions. Returns (status, settling, passes, converged, first
-    round's passes, any later round unconverged, anchor end tension, avatar end tension); the
-    tensions are 0 unless DONE. Writing into arrays the caller made, rather than returning new
-    ones, spares numba making Python arrays of them."""
+    ``data`` and finds the end tensions and the result's ``motion_kernels.state_summary``.
+    Returns (status, settling, passes, converged, first round's passes, any later round
+    unconverged, anchor end tension, avatar end tension, summary); the tensions are 0 and the
+    summary is not the result's unless DONE. Writing into arrays the caller made, rather than
+    returning new ones, spares numba making Python arrays of them."""
     bm.gather(fresh, data, index, anchor_z, anchor_v, x, v)
     end = v[v.shape[0] - 1]
     settling = np.hypot(end.real, end.imag) < settle_speed  # (numpy's abs of a complex: the C hypot)
@@ -155,10 +156,11 @@ def mirrored_substep(fresh, data, index, anchor_z, anchor_v, x, v, settle_speed,
     xn[:] = xr
     vn[:] = vr
     if status != DONE:
-        return status, settling, passes, converged, first, unsettled, 0.0, 0.0
+        return status, settling, passes, converged, first, unsettled, 0.0, 0.0, (False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     bm.scatter(data, index, xn, vn)
     tension_a, tension_b = end_tensions(xn, lam, rest, stiffness, h, compliant)
-    return status, settling, passes, converged, first, unsettled, tension_a, tension_b
+    summary = mk.state_summary(xn.view(np.float64), vn.view(np.float64))
+    return status, settling, passes, converged, first, unsettled, tension_a, tension_b, summary
 
 
 @kernel
