@@ -315,17 +315,22 @@ class ChainRope(Rope):
         mirror.push()
         self._x, self._v = xn, vn
         self._summary_of = (xn, vn, summary)  # (state_summary's, for this frame's fault check and substep count)
+        self.anchor_tension, self.tension = tension_a, tension_b
         self.passes, self._converged = first, True
         self._count_first_round(share, iterations, settle_exact if settling else 0.0)
         self.passes, self._converged = passes, converged  # (the last contact round's, if any)
         if unsettled:
             self._calm = 0
-        self.anchor_tension, self.tension = tension_a, tension_b
-        if settling and self._converged:
-            key = self._rest_key(h, 0.0, gravity)
-            if key is not None:
-                self.rest_memo.store(key, x, v, xn, vn, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
+        if settling and converged:
+            self._keep_rest(h, gravity, x, v)
         return None
+
+    def _keep_rest(self, h: float, gravity: tuple[float, float], x: np.ndarray, v: np.ndarray) -> None:
+        """Keep a converged settling substep of ``_mirrored_substep`` (from x, v to the rope's state
+        now) for RestMemo, as post_substep does its own."""
+        key = self._rest_key(h, 0.0, gravity)
+        if key is not None:
+            self.rest_memo.store(key, x, v, self._x, self._v, 0.1 * SETTLE_ACCEL * h * h, 0.1 * SETTLE_ACCEL * h)
 
     def _make_plan(self, h: float) -> tuple:
         """mirrored_substep's arguments that change only with the step, EA, the damping or the rest
