@@ -2,7 +2,8 @@
 
 The state crosses between pymunk and numpy through pymunk's batch API, one call each way per
 substep, so no Python loop runs over the points in the step; the rows go between pymunk's buffer
-and the rope's complex arrays in one kernel call each way (``gather``, ``scatter``).
+and the rope's complex arrays in one kernel call each way (``gather``, ``scatter``), or inside the
+chain's substep kernel (substep_kernels.mirrored_substep: ``rows``, then ``push``).
 """
 from __future__ import annotations
 

@@ -8,7 +8,9 @@ push-out's test against the rope's candidate blocks and the velocities. It stops
 (``RAW``) wherever the Python path has a decision to make: the projection did not converge or a
 point left the candidate blocks' box. A point that touches a block takes the contact rounds
 (``contact_rounds``, ChainRope._project's loop). At RAW the caller carries on from the raw
-projection exactly as if it had made it itself.
+projection exactly as if it had made it itself. ``mirrored_substep`` wraps it with the copies out of
+and back into pymunk's batch rows (body_mirror.gather, scatter), so the common substep is one call
+from Python.
 
 The kernels it runs are called through their modules (``ck.gauss_newton``), so that its source run
 as Python calls whatever those modules hold (tests/core/test_kernels.py records their inputs).
