@@ -124,6 +124,8 @@ class StraightRope(Rope):
         self._moving = not anchor.is_static  # a fixed point on a non-static body: general solve
         self._body_v0: list = []  # (body, v, w) of dynamic fixed bodies before space.step
         self._blocks = AvatarPushOut(ctx)
+        self._handle = ctx.avatar._body  # the avatar's native handle, for body_io
+        self._fast: tuple | None = None  # _common_substep's arguments that change only with the pivots
 
     @property
     def sweeps(self) -> int:
@@ -158,6 +160,7 @@ class StraightRope(Rope):
     def _fixed_changed(self) -> None:
         """After a pivot came or went: re-measure what moves and the fixed length."""
         self._moving = not self.anchor.is_static or any(not p.anchor.is_static for p in self.pivots)
+        self._fast = None
         if self._moving:
             self._fixed_ref = self._fixed_length()
 
@@ -223,8 +226,7 @@ class StraightRope(Rope):
 
     # --- stepping -------------------------------------------------------------------
     def pre_substep(self, h: float) -> None:
-        v = get_velocity(self.ctx.avatar._body)
-        self._v_start = (v.x, v.y)  # after the avatar's control, as space.step will see it
+        self._v_start = get_velocity(self._handle)  # (a copy) after the avatar's control, as space.step will see it
         if self._moving:
             seen = []
             for an in self._fixed_anchors():
@@ -236,10 +238,9 @@ class StraightRope(Rope):
     def post_substep(self, h: float) -> None:
         # The avatar's state as floats, through body_io: pymunk's properties cost more than the
         # rest of a common substep's arithmetic. Points are (x, y) floats on this path.
-        handle = self.ctx.avatar._body
+        handle = self._handle
         pos, vel = get_position(handle), get_velocity(handle)
         ax, ay = pos.x, pos.y
-        v1 = complex(vel.x, vel.y)
         # Chipmunk moves positions with the velocity from before the step and adds gravity and
         # contact impulses to the velocity after. The projection needs the position predicted
         # with the new velocity (symplectic Euler, as position-based dynamics assumes);
@@ -247,29 +248,37 @@ class StraightRope(Rope):
         # carries part of the load.
         v0 = self._v_start
         if v0 is not None:
-            ax += h * (vel.x - v0[0])
-            ay += h * (vel.y - v0[1])
+            ax += h * (vel.x - v0.x)
+            ay += h * (vel.y - v0.y)
             self._v_start = None
-        # the multiplier, in place: a list on the scalar paths, the numpy solver's array on its own
-        lam = [0.0] if self.ctx.options.pinned_fast_path else np.zeros(1)
-        done = self._common_substep(h, ax, ay, v1, lam)
+        v1 = complex(vel.x, vel.y)
+        done = self._common_substep(h, ax, ay, v1)
         if done is None:
+            # the multiplier, in place: a list on the scalar paths, the numpy solver's array on its own
+            lam = [0.0] if self.ctx.options.pinned_fast_path else np.zeros(1)
             self._substep_steps(h, ax, ay, v1, lam)
             pos = get_position(handle)
             ax, ay = pos.x, pos.y
         else:
-            ax, ay, q = done
+            an, lam0, q = done
+            ax, ay = an.real, an.imag
         c = self._blocks.clear  # (near()'s first test: in the air the contact rounds have nothing to do)
         if c is None or not (c[0] < ax < c[2] and c[1] < ay < c[3]):
-            ax, ay = self._contact_rounds(h, lam)
+            ax, ay = self._contact_rounds(h, lam if done is None else [lam0])
             done = None  # (a push-out may have wrapped a corner)
         # Tension from the final geometry (T = EA·strain of the elastic segment): the multiplier
         # summed over the push-out rounds overstates it when the avatar is wedged against a block.
-        qx, qy = self._last_xy() if done is None else q
-        stretch = math.hypot(ax - qx, ay - qy) - self._last_rest - self._reel_pending
-        self.tension = float(self._stiffness * max(stretch, 0.0) / max(self._last_rest, 1e-9))
-        self.anchor_force = self.tension
-        self._a0 = complex(ax, ay)
+        # (conditionals, not max(): the same values, -0.0 and NaN included, without the calls)
+        if done is None:
+            qx, qy = self._last_xy()
+            self._a0 = complex(ax, ay)
+        else:
+            qx, qy = q
+            self._a0 = an
+        rest = self._last_rest
+        stretch = math.hypot(ax - qx, ay - qy) - rest - self._reel_pending
+        self.tension = self.anchor_force = float(self._stiffness * (0.0 if stretch < 0.0 else stretch)
+                                                 / (1e-9 if rest < 1e-9 else rest))
 
     def _substep_steps(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
         """Sweep, unwrap, wrap moving boxes, reel and project, the avatar predicted at (ax, ay)
@@ -295,24 +304,55 @@ class StraightRope(Rope):
         else:
             self._project(h, ax, ay, lam, damp=True)
 
-    def _common_substep(self, h: float, ax: float, ay: float, v1: complex, lam) -> tuple | None:
+    def _common_substep(self, h: float, ax: float, ay: float, v1: complex) -> tuple | None:
         """``_substep_steps`` as one kernel (straight_kernels.py) when the substep is a usual one:
         static fixed points, nothing to reel or hold on the ground, no moving box, and the kernel
-        finds no corner to wrap or pivot to unwrap. Returns the avatar's new position and the last
-        fixed point ((x, y, (qx, qy))), or None: nothing done, run the steps."""
-        ctx = self.ctx
-        opts = ctx.options
-        if self._moving or self._reel_steps > 0 or not (opts.common_kernel and opts.pinned_fast_path):
+        finds no corner to wrap or pivot to unwrap. Returns the avatar's new position, the
+        multiplier and the last fixed point ((x + iy, lam, (qx, qy))), or None: nothing done,
+        run the steps."""
+        finder = self._corners
+        fast = self._fast
+        if fast is None or fast[0] is not finder.kept or fast[1] is not self.ctx.options:
+            fast = self._fast = self._fast_args()
+        if fast[2] is None or self._reel_steps > 0:
             return None
         objs = self._objects
-        if (objs is not None and objs.boxes) or ctx.grip() * h * h > 0.0:
+        if (objs is not None and objs.boxes) or self.ctx.grip() * h * h > 0.0:
             return None
-        finder = self._corners
+        (_, _, kernel, q, qx, qy, has_index, near, kept, points, scratch, exclude, has_pivot, px, py, nu, sign,
+         shake_passes, shake_stall) = fast
+        a0 = self._a0
+        a0x, a0y = a0.real, a0.imag
+        handle = self._handle
+        ok, swept, count, an, v, passes, lam0 = kernel(
+            ax, ay, a0x, a0y, qx, qy, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy),
+            has_index, near, kept, points, scratch, exclude, has_pivot, px, py, nu, sign, v1,
+            1.0 / get_mass(handle), self._last_rest, self._stiffness, self._damping, h,
+            self._iterations, shake_passes, shake_stall)
+        if not ok:
+            return None
+        if swept and has_index:
+            finder.sweeps += 1
+            finder.candidates += count
+        self._start = a0
+        self.passes = passes
+        set_position(handle, (an.real, an.imag))
+        set_velocity(handle, (v.real, v.imag))
+        return an, lam0, q
+
+    def _fast_args(self) -> tuple:
+        """What ``_common_substep`` passes its kernel that changes only with the pivots, the
+        options and the corner finder's kept box (which its first two items are; the third is
+        None where the kernel never applies: moving fixed points, an index that scans)."""
+        finder, opts = self._corners, self.ctx.options
         index = finder.index
+        key = (finder.kept, opts)
+        if self._moving or not (opts.common_kernel and opts.pinned_fast_path):
+            return key + (None,)
         if index is None:
             near, kept, scratch, points = _NO_CORNERS
         elif finder.kept is None or index.scan:
-            return None
+            return key + (None,)
         else:
             (near, kept, scratch), points = finder.kept, index.points
         pivots = self.pivots
@@ -324,25 +364,8 @@ class StraightRope(Rope):
         else:
             (qx, qy), exclude = self.anchor.xy(), -1
             px = py = nu = sign = 0.0
-        a0 = self._a0
-        a0x, a0y = a0.real, a0.imag
-        handle = ctx.avatar._body
-        ok, swept, count, an, v, passes, lam0 = direct(common_substep)(
-            ax, ay, a0x, a0y, qx, qy, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy),
-            index is not None, near, kept, points, scratch, exclude, bool(pivots), px, py, nu, sign, v1,
-            1.0 / get_mass(handle), self._last_rest, self._stiffness, self._damping, h,
-            self._iterations, chain_solver.SHAKE_PASSES, chain_solver.SHAKE_STALL)
-        if not ok:
-            return None
-        if swept and index is not None:
-            finder.sweeps += 1
-            finder.candidates += count
-        self._start = a0
-        self.passes = passes
-        lam[0] = lam0
-        set_position(handle, (an.real, an.imag))
-        set_velocity(handle, (v.real, v.imag))
-        return an.real, an.imag, (qx, qy)
+        return key + (direct(common_substep), (qx, qy), qx, qy, index is not None, near, kept, points, scratch,
+                      exclude, bool(pivots), px, py, nu, sign, chain_solver.SHAKE_PASSES, chain_solver.SHAKE_STALL)
 
     def _contact_rounds(self, h: float, lam) -> tuple[float, float]:
         """The projection can pull the avatar into a block it is pressed against (pymunk solved
@@ -538,3 +561,4 @@ class StraightRope(Rope):
     def remove(self) -> None:
         # Nothing was added to the space: the pivots are points on existing bodies.
         self.pivots.clear()
+        self._fast = None
