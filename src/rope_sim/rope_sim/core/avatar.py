@@ -111,17 +111,16 @@ class Avatar:
             self.facing = 1
         elif move_x < 0:
             self.facing = -1
-        v = self.body.velocity
-        speed = float(params["avatar.move_speed"])
+        v = _cp.cpBodyGetVelocity(self.body._body)  # (body.velocity builds a Vec2d per read)
         if self.on_ground:
-            target = move_x * speed + self._ground_velocity[0]
+            target = move_x * float(params["avatar.move_speed"]) + self._ground_velocity[0]
             dv = _clamp(target - v.x, GROUND_ACCEL * h)
         elif move_x != 0.0:
             accel = float(params["avatar.air_accel"])
             if on_rope:
                 dv = move_x * accel * h  # a push: swinging pumps energy like a real swing
             else:
-                target = move_x * speed
+                target = move_x * float(params["avatar.move_speed"])
                 # Steer towards the target, never brake a faster flight below it.
                 if (target > 0 and v.x >= target) or (target < 0 and v.x <= target):
                     dv = 0.0

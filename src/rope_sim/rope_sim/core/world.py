@@ -31,6 +31,7 @@ from .objects import build_objects
 from .params import core_defaults, validate_updates
 from .ropes import ROPE_TYPES
 from .ropes.base import CAT_LEVEL, SOLID_MASK, Anchor, RopeContext
+from .ropes.body_io import get_position, get_velocity
 from .ropes.contact import BlockSet
 
 INPUT_LIMIT = 1e3  # |input| above this is garbage, not a stronger press
@@ -419,9 +420,11 @@ class World:
             self._emit("rope_fault", reason=reason)
 
     def _check_avatar(self) -> None:
-        p, v = self.avatar.body.position, self.avatar.body.velocity
+        body = self.avatar.body._body  # (body_io: pymunk's properties build a Vec2d per read)
+        p, v = get_position(body), get_velocity(body)
         x0, y0, x1, y1 = self.bounds
-        bad = not all(map(math.isfinite, (p.x, p.y, v.x, v.y)))
+        isfinite = math.isfinite
+        bad = not (isfinite(p.x) and isfinite(p.y) and isfinite(v.x) and isfinite(v.y))
         if bad or not (x0 <= p.x <= x1 and y0 <= p.y <= y1):
             self._emit("avatar_fault", reason="non-finite avatar state" if bad else "avatar left the level")
             self._respawn()

@@ -126,6 +126,7 @@ class StraightRope(Rope):
         self._blocks = AvatarPushOut(ctx)
         self._handle = ctx.avatar._body  # the avatar's native handle, for body_io
         self._fast: tuple | None = None  # _common_substep's arguments that change only with the pivots
+        self._fixed_static: float | None = None  # _fixed_length() while the fixed points are static
 
     @property
     def sweeps(self) -> int:
@@ -145,7 +146,17 @@ class StraightRope(Rope):
         return [self.anchor.xy()] + [p.anchor.xy() for p in self.pivots]
 
     def _fixed_length(self, pts: list[tuple[float, float]] | None = None) -> float:
-        pts = self._fixed_points() if pts is None else pts
+        if pts is None:
+            if self._fixed_static is not None:  # static fixed points: measured once per set of pivots
+                return self._fixed_static
+            pts = self._fixed_points()
+            if not self._moving:
+                self._fixed_static = self._measure(pts)
+                return self._fixed_static
+        return self._measure(pts)
+
+    @staticmethod
+    def _measure(pts: list[tuple[float, float]]) -> float:
         return float(sum(math.hypot(bx - ax, by - ay) for (ax, ay), (bx, by) in zip(pts[:-1], pts[1:])))
 
     def _last_point(self) -> np.ndarray:
@@ -160,7 +171,7 @@ class StraightRope(Rope):
     def _fixed_changed(self) -> None:
         """After a pivot came or went: re-measure what moves and the fixed length."""
         self._moving = not self.anchor.is_static or any(not p.anchor.is_static for p in self.pivots)
-        self._fast = None
+        self._fast = self._fixed_static = None
         if self._moving:
             self._fixed_ref = self._fixed_length()
 
@@ -530,18 +541,21 @@ class StraightRope(Rope):
     # (the base class's numpy versions of these two cost more than the rope's own step: a few points)
     @property
     def length(self) -> float:
-        pts = self._fixed_points()
-        av = self.ctx.avatar.position
-        return self._fixed_length(pts) + math.hypot(av.x - pts[-1][0], av.y - pts[-1][1])
+        q = self._last_xy()
+        av = get_position(self._handle)
+        return self._fixed_length() + math.hypot(av.x - q[0], av.y - q[1])
 
     def fault(self) -> str | None:
-        av = self.ctx.avatar.position
+        av = get_position(self._handle)
         pts = [(av.x, av.y)] + self._fixed_points()
-        if not all(math.isfinite(x) and math.isfinite(y) for x, y in pts):
-            return "non-finite rope state"
+        isfinite = math.isfinite
+        for x, y in pts:
+            if not (isfinite(x) and isfinite(y)):
+                return "non-finite rope state"
         x0, y0, x1, y1 = self.ctx.bounds
-        if any(x < x0 or x > x1 or y < y0 or y > y1 for x, y in pts):
-            return "rope left the level"
+        for x, y in pts:
+            if x < x0 or x > x1 or y < y0 or y > y1:
+                return "rope left the level"
         return None
 
     def energy(self, gravity: float) -> float:
@@ -561,4 +575,4 @@ class StraightRope(Rope):
     def remove(self) -> None:
         # Nothing was added to the space: the pivots are points on existing bodies.
         self.pivots.clear()
-        self._fast = None
+        self._fast = self._fixed_static = None
