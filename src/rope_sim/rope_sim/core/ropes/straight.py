@@ -330,16 +330,13 @@ class StraightRope(Rope):
         objs = self._objects
         if (objs is not None and objs.boxes) or self.ctx.grip() * h * h > 0.0:
             return None
-        (_, _, kernel, q, qx, qy, has_index, near, kept, points, scratch, exclude, has_pivot, px, py, nu, sign,
-         shake_passes, shake_stall) = fast
+        _, _, kernel, q, qx, qy, has_index, fixed, kept, points, scratch = fast
         a0 = self._a0
         a0x, a0y = a0.real, a0.imag
         handle = self._handle
         ok, swept, count, an, v, passes, lam0 = kernel(
-            ax, ay, a0x, a0y, qx, qy, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy),
-            has_index, near, kept, points, scratch, exclude, has_pivot, px, py, nu, sign, v1,
-            1.0 / get_mass(handle), self._last_rest, self._stiffness, self._damping, h,
-            self._iterations, shake_passes, shake_stall)
+            ax, ay, a0x, a0y, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy), v1,
+            1.0 / get_mass(handle), self._last_rest, h, fixed, kept, points, scratch)
         if not ok:
             return None
         if swept and has_index:
@@ -353,8 +350,9 @@ class StraightRope(Rope):
 
     def _fast_args(self) -> tuple:
         """What ``_common_substep`` passes its kernel that changes only with the pivots, the
-        options and the corner finder's kept box (which its first two items are; the third is
-        None where the kernel never applies: moving fixed points, an index that scans)."""
+        parameters, the options and the corner finder's kept box (which its first two items are;
+        the third is None where the kernel never applies: moving fixed points, an index that
+        scans); the kernel's ``fixed`` array (straight_kernels.FIXED_ITEMS) among them."""
         finder, opts = self._corners, self.ctx.options
         index = finder.index
         key = (finder.kept, opts)
@@ -375,8 +373,10 @@ class StraightRope(Rope):
         else:
             (qx, qy), exclude = self.anchor.xy(), -1
             px = py = nu = sign = 0.0
-        return key + (direct(common_substep), (qx, qy), qx, qy, index is not None, near, kept, points, scratch,
-                      exclude, bool(pivots), px, py, nu, sign, chain_solver.SHAKE_PASSES, chain_solver.SHAKE_STALL)
+        fixed = np.array((qx, qy, px, py, nu, sign, exclude, bool(pivots), index is not None, self._stiffness,
+                          self._damping, self._iterations, chain_solver.SHAKE_PASSES, chain_solver.SHAKE_STALL,
+                          near[0], near[1], near[2], near[3]), dtype=np.float64)
+        return key + (direct(common_substep), (qx, qy), qx, qy, index is not None, fixed, kept, points, scratch)
 
     def _contact_rounds(self, h: float, lam) -> tuple[float, float]:
         """The projection can pull the avatar into a block it is pressed against (pymunk solved
@@ -532,6 +532,7 @@ class StraightRope(Rope):
         self._stiffness = float(params["rope.stiffness"])
         self._damping = float(params["rope.damping"])
         self._iterations = int(params["physics.iterations"])
+        self._fast = None
 
     # --- state ------------------------------------------------------------------------
     def points(self) -> np.ndarray:

@@ -19,29 +19,38 @@ from .projection import project_pinned
 from .wrap import _SIN_TOL, UNWRAP_SIN, first_by_angle, triangle_box
 
 
+# the items of common_substep's ``fixed`` argument (what changes only with the pivots, the
+# parameters and the corner finder's kept box: one array is cheaper to pass than its items)
+FIXED_ITEMS = ("qx", "qy", "px", "py", "nu", "sign", "exclude", "has_pivot", "has_index", "stiffness",
+               "damping", "iterations", "shake_passes", "shake_stall", "near_x0", "near_y0", "near_x1", "near_y1")
+
+
 @kernel
-def common_substep(ax: float, ay: float, a0x: float, a0y: float, qx: float, qy: float, n0: float, n1: float,
-                   has_index: bool, near: np.ndarray, kept: np.ndarray, points: np.ndarray, scratch: np.ndarray,
-                   exclude: int, has_pivot: bool, px: float, py: float, nu: float, sign: float, v1: complex,
-                   w1: float, rest: float, stiffness: float, damping: float, h: float, iterations: int,
-                   shake_passes: int, shake_stall: float) -> tuple[bool, bool, int, complex, complex, int, float]:
+def common_substep(ax: float, ay: float, a0x: float, a0y: float, n0: float, n1: float, v1: complex, w1: float,
+                   rest: float, h: float, fixed: np.ndarray, kept: np.ndarray, points: np.ndarray,
+                   scratch: np.ndarray) -> tuple[bool, bool, int, complex, complex, int, float]:
     """One usual substep of the moving segment from the static point q to the avatar predicted at a.
 
-    a0: the avatar a substep ago; n0, n1: |a0 - q|, |a - q| by math.hypot. The sweep (q, a0, a)
-    is CornerFinder.first's: ``near`` (x0, y0, x1, y1) the finder's kept box, ``kept`` its corners
-    (rows of ``points``) in the index's order, ``scratch`` room for them. The unwrap test is
-    wrap.unwound_length's for the last pivot at q after the point p (``nu`` = |q - p|, winding
-    ``sign``). Then projection.project_pinned from a0 (SHAKE) and the velocity ``v1`` updated
-    and damped as StraightRope._project_static does. Returns (ok, swept: the sweep counts as one,
-    candidates handed to the wrap test, avatar position, velocity, passes, multiplier).
+    a0: the avatar a substep ago; n0, n1: |a0 - q|, |a - q| by math.hypot; ``fixed`` holds the
+    FIXED_ITEMS (flags and counts as floats). The sweep (q, a0, a) is CornerFinder.first's:
+    ``near_*`` the finder's kept box, ``kept`` its corners (rows of ``points``) in the index's
+    order, ``scratch`` room for them. The unwrap test is wrap.unwound_length's for the last pivot
+    at q after the point p (``nu`` = |q - p|, winding ``sign``). Then projection.project_pinned
+    from a0 (SHAKE) and the velocity ``v1`` updated and damped as StraightRope._project_static
+    does. Returns (ok, swept: the sweep counts as one, candidates handed to the wrap test, avatar
+    position, velocity, passes, multiplier).
     """
+    qx, qy, px, py, nu, sign = fixed[0], fixed[1], fixed[2], fixed[3], fixed[4], fixed[5]
+    exclude, has_pivot, has_index = int(fixed[6]), fixed[7] != 0.0, fixed[8] != 0.0
+    stiffness, damping, iterations = fixed[9], fixed[10], int(fixed[11])
+    shake_passes, shake_stall = int(fixed[12]), fixed[13]
     d0x, d0y, d1x, d1y = a0x - qx, a0y - qy, ax - qx, ay - qy
     area = d0x * d1y - d0y * d1x
     swept = not (n0 < 1e-12 or n1 < 1e-12 or abs(area) <= _SIN_TOL * n0 * n1)
     count = 0
     if swept and has_index:
         x0, y0, x1, y1 = triangle_box(qx, qy, a0x, a0y, ax, ay)
-        if not (near[0] <= x0 and near[1] <= y0 and x1 <= near[2] and y1 <= near[3]):
+        if not (fixed[14] <= x0 and fixed[15] <= y0 and x1 <= fixed[16] and y1 <= fixed[17]):
             return False, swept, 0, 0j, 0j, 0, 0.0  # the finder asks its index again
         for m in range(kept.shape[0]):
             k = kept[m]
@@ -76,7 +85,6 @@ def warm_up() -> None:
     (and the swept box, which CornerFinder.first calls from Python too)."""
     triangle_box(0.0, 0.0, 0.5, -0.5, 0.6, -0.5)
     pts = np.array(((0.6, -0.2), (5.0, 5.0)))
-    for has_pivot in (False, True):
-        common_substep(0.6, -0.5, 0.5, -0.5, 0.0, 0.0, 0.7, 0.78, True, np.array((-1.0, -1.0, 1.0, 1.0)),
-                       np.array((0, 1), dtype=np.int64), pts, np.zeros(2, dtype=np.int64), -1, has_pivot, -1.0,
-                       0.0, 1.0, 1.0, 0.1 + 0.2j, 0.2, 0.7, 1e8, 10.0, 1e-3, 10, 4, 0.5)
+    fixed = np.array((0.0, 0.0, -1.0, 0.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1e8, 10.0, 10.0, 4.0, 0.5, -1.0, -1.0, 1.0, 1.0))
+    common_substep(0.6, -0.5, 0.5, -0.5, 0.7, 0.78, 0.1 + 0.2j, 0.2, 0.7, 1e-3, fixed, np.array((0, 1), dtype=np.int64),
+                   pts, np.zeros(2, dtype=np.int64))
