@@ -13,7 +13,7 @@ import pymunk
 from .base import SOLID_MASK, RopeContext
 
 CLEAR_MARGIN = 1e-3  # m: the avatar's box must stay this far from every block to skip the push-out
-NEAR_BOX = 0.25  # m: the blocks near the avatar are looked up again when it has moved this far
+NEAR_BOX = 0.5  # m: the blocks near the avatar are looked up again when it has moved this far
 
 
 class AvatarPushOut:
