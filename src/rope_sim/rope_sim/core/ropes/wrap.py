@@ -28,7 +28,7 @@ _TIE = 1e-9  # corners this close in angle count as one direction: the farthest 
 BOX_TOL = 1e-4  # m: a segment must cross a moving box by more than this to wrap it
 BOX_SHRINK = 2e-3  # m: the segment's start is pulled in by this (an anchor lies on a box's face)
 MAX_BOX_WRAPS = 4  # per substep
-NEAR_GROW = 0.25  # m: the corner finder keeps the corners of the sweep's box grown by this
+NEAR_GROW = 1.0  # m: the corner finder keeps the corners of the sweep's box grown by this
 NEAR_FEW = 8  # of at most this many kept corners it picks a sweep's own; of more the index does
 
 _DIAGONALS = np.array([(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]) / math.sqrt(2.0)
