@@ -150,7 +150,8 @@ class CornerFinder:
             box = (x0 - g, y0 - g, x1 + g, y1 + g)
             got = index.query(*box)
             pts = index.points
-            near = self._near = (*box, [(int(k), float(pts[k, 0]), float(pts[k, 1])) for k in got])
+            got = np.asarray(got, dtype=np.int64)
+            near = self._near = (*box, [(k, x, y) for k, (x, y) in zip(got.tolist(), pts[got].tolist())])
             self._empty = None if len(got) else box
             self.kept = (np.array(box), np.array(got, dtype=np.int64), np.zeros(len(got), dtype=np.int64))
         kept = near[4]
