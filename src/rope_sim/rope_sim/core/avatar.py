@@ -20,6 +20,8 @@ GROUND_ACCEL = 60.0  # m/s², how fast walking reaches and leaves the move speed
 GRIP_SLIP_SPEED = 0.1  # m/s over the ground: faster, the feet slide (or walk) and do not hold a rope
 GROUND_NORMAL_Y = 0.7  # a contact counts as ground when its normal is this close to vertical
 CORNER_RADIUS_FRACTION = 0.08  # rounded corners slide over seams instead of catching
+_STILL = np.zeros(2)  # the ground velocity in the air (shared: never written, only replaced)
+_STILL.flags.writeable = False
 
 
 def _clamp(value: float, limit: float) -> float:
@@ -103,7 +105,7 @@ class Avatar:
             # pymunk carries what stands on a shape at +surface_velocity (a conveyor belt)
             self._ground_velocity = np.array((v.x + sv.x, v.y + sv.y))
         else:
-            self._ground_velocity = np.zeros(2)
+            self._ground_velocity = _STILL
 
     def control(self, h: float, move_x: float, params, on_rope: bool) -> None:
         """Apply one substep of horizontal control."""

@@ -338,7 +338,9 @@ class World:
             self.space.step(h)
             if rope is not None:
                 rope.post_substep(h)
-                peak = max(peak, rope.tension)
+                tension = rope.tension
+                if tension > peak:  # (max() without the call: the same value, NaN included)
+                    peak = tension
         # 3. bookkeeping
         self.avatar.update_contacts()
         self.t += dt
