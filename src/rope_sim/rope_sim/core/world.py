@@ -72,6 +72,7 @@ class World:
         self.level = level
         self.options = options or WorldOptions()
         self._params = validate_updates(core_defaults(), dict(params or {}))
+        self._params_view: tuple | None = None  # (params, its read-only view), see params
         self.space = pymunk.Space()
         self.space.collision_slop = 0.002  # metres (pymunk's default 0.1 is pixel-scale)
         self.space.iterations = 10
@@ -130,7 +131,10 @@ class World:
     # --- parameters -------------------------------------------------------------
     @property
     def params(self) -> Mapping[str, Any]:
-        return MappingProxyType(self._params)
+        view = self._params_view  # (one read-only view per parameter set: bare loops read it every frame)
+        if view is None or view[0] is not self._params:
+            view = self._params_view = (self._params, MappingProxyType(self._params))
+        return view[1]
 
     @property
     def dt(self) -> float:
