@@ -490,3 +490,26 @@ def test_push_out_skips_pymunk_only_where_no_block_can_touch_the_avatar():
                     and max(-p.distance for p in i.contact_point_set.points) > 0.0]
             assert not hits, (x, y)
     assert said[True] > 100 and said[False] > 100, said
+
+
+def test_the_common_kernel_takes_parameter_changes_at_once():
+    # The usual substep's kernel keeps its fixed arguments (stiffness, damping, iterations)
+    # between substeps: a live change must reach it on the next substep, as it reaches the
+    # Python steps, frame for frame.
+    from rope_sim.core.ropes.base import RopeOptions
+
+    def run(common: bool, change: bool) -> list:
+        world = release_world(50.0, params={"rope.damping": 5.0})
+        world.rope.ctx.options = RopeOptions(common_kernel=common)
+        out = []
+        for k in range(200):
+            if change and k == 100:
+                world.set_params({"rope.damping": 40.0, "rope.stiffness": 5000.0, "physics.iterations": 3})
+            world.step()
+            b, r = world.avatar.body, world.rope
+            out.append(repr((tuple(b.position), tuple(b.velocity), r.tension, r.passes)))
+        return out
+
+    changed = run(True, True)
+    assert changed == run(False, True)
+    assert changed[:100] == run(True, False)[:100] and changed[100:] != run(True, False)[100:]
