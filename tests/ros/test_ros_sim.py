@@ -405,6 +405,19 @@ def test_state_builders_reuse_messages_and_match_fresh_ones():
     assert {m.ns: m.action for m in markers_b.build(world, world.t).markers}["rope"] == 2  # DELETE
 
 
+def test_clock_bytes_are_the_serialised_clock_message():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from rope_sim.adapters.ros import messages as M
+    from rope_sim.adapters.ros.state_msgs import clock_cdr
+
+    for t in (0.0, 1 / 60, 12.5, 1234.999999999, 3.0e6 + 0.25, -1.0):
+        assert clock_cdr(t) == serialize_message(M.clock_msg(t)), t
+        assert deserialize_message(clock_cdr(t), Clock) == M.clock_msg(t)
+    assert deserialize_message(clock_cdr(7.25), Clock).clock.nanosec == 250_000_000
+
+
 # =================================================================================================
 # Over DDS: the sim as a subprocess
 # =================================================================================================
@@ -778,7 +791,9 @@ def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_doma
 
 @pytest.mark.ros
 def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
-    """/markers, /rope/path, /avatar/odom are sent only with a subscriber; /clock always."""
+    """/markers, /rope/path, /avatar/odom are sent only with a subscriber; /clock always. The
+    nodes learn of subscribers from matched events, so the probe's executor spins them too (as the
+    sim's does); the counts are taken around the steps only, not the waits (their timers run then)."""
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
     from visualization_msgs.msg import MarkerArray
@@ -792,6 +807,8 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         session = SimSession(load_level(find_level("default")), {})
         world_node.attach(session)
         rope_node.attach(session)
+        probe.executor.add_node(world_node)
+        probe.executor.add_node(rope_node)
         sent = {"markers": 0, "path": 0, "odom": 0, "clock": 0}
         for node, attr, key in ((world_node, "pub_markers", "markers"), (rope_node, "pub_path", "path"),
                                 (world_node, "pub_odom", "odom"), (world_node, "pub_clock", "clock")):
@@ -805,16 +822,20 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         probe.listen("/markers", MarkerArray, LATCHED_QOS)
         probe.listen("/rope/path", PathMsg)
         probe.listen("/avatar/odom", Odometry)
-        assert probe.wait_for(lambda: world_node.pub_markers.get_subscription_count() > 0
-                              and rope_node.pub_path.get_subscription_count() > 0
-                              and world_node.pub_odom.get_subscription_count() > 0)
+        assert probe.wait_for(lambda: world_node._readers.count["markers"] > 0
+                              and rope_node._readers.count["path"] > 0
+                              and world_node._readers.count["odom"] > 0)
+        assert world_node.pub_odom.get_subscription_count() > 0
+        before = dict(sent)
         for _ in range(5):
             session.step_once()
-        assert sent == {"markers": 5, "path": 5, "odom": 5, "clock": 25}
+        assert {k: sent[k] - before[k] for k in sent} == {"markers": 5, "path": 5, "odom": 5, "clock": 5}
         session.set_params({"sim.unpaced": True})
         session.set_paused(False)
         before, n = dict(sent), session.tick()  # one unpaced slice: many steps, each one published
         assert n > 1 and {k: sent[k] - before[k] for k in sent} == {"markers": n, "path": n, "odom": n, "clock": n}
+        probe.executor.remove_node(world_node)
+        probe.executor.remove_node(rope_node)
         world_node.destroy_node()
         rope_node.destroy_node()
     finally:

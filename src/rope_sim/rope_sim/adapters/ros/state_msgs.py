@@ -7,15 +7,16 @@ pure one-shot conversions in :mod:`.messages` use these builders too, so both gi
 """
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import ColorRGBA, Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
 __all__ = ["FRAME_ID", "AVATAR_FRAME_ID", "AIM_SHOW_S", "MARKER_Z", "stamp_of", "rope_points",
-           "ClockBuilder", "OdometryBuilder", "FloatBuilder", "RopePathBuilder", "DynamicMarkersBuilder"]
+           "clock_cdr", "OdometryBuilder", "FloatBuilder", "RopePathBuilder", "DynamicMarkersBuilder"]
 
 FRAME_ID = "world"
 AVATAR_FRAME_ID = "avatar"
@@ -60,13 +61,15 @@ class _PointPool:
         return out
 
 
-class ClockBuilder:
-    def __init__(self) -> None:
-        self.msg = Clock()
+_CLOCK_CDR = struct.Struct("<4siI")  # encapsulation header, then builtin_interfaces/Time sec, nanosec
+_CDR_LE = b"\x00\x01\x00\x00"  # CDR, little endian (the numbers below are packed so)
 
-    def build(self, t: float) -> Clock:
-        stamp_of(t, self.msg.clock)
-        return self.msg
+
+def clock_cdr(t: float) -> bytes:
+    """A rosgraph_msgs/Clock at ``t`` s, serialised as ``publish()`` would send it. The sim's
+    heartbeat goes out every step: packing 12 bytes skips the message object's conversion."""
+    ns = int(round(max(0.0, float(t)) * 1e9))
+    return _CLOCK_CDR.pack(_CDR_LE, ns // 1_000_000_000, ns % 1_000_000_000)
 
 
 class FloatBuilder:

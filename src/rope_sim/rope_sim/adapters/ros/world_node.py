@@ -8,7 +8,8 @@ to the node's namespace; ``/clock`` is absolute):
 - publishes ``/clock``, ``avatar/odom``, ``map`` (latched), ``markers``, ``diagnostics``, ``events``.
 
 Per-step topics but ``/clock`` are built and sent only while someone subscribes (the level
-markers and ``map`` on a level change in any case, as they are latched). See docs/ros.md for types,
+markers and ``map`` on a level change in any case, as they are latched); who subscribes is kept
+from DDS matched events (:mod:`.readers`). See docs/ros.md for types,
 units and frames.
 """
 from __future__ import annotations
@@ -29,7 +30,8 @@ from visualization_msgs.msg import MarkerArray
 
 from . import messages as M
 from .params_bridge import ParamGuard, declare_from_table
-from .state_msgs import ClockBuilder, DynamicMarkersBuilder, OdometryBuilder
+from .readers import Readers
+from .state_msgs import DynamicMarkersBuilder, OdometryBuilder, clock_cdr
 
 __all__ = ["WorldNode", "LATCHED_QOS", "STEP_QOS_DEPTH", "DIAGNOSTICS_PERIOD_S"]
 
@@ -50,8 +52,8 @@ class WorldNode(Node):
         self.session = None
         self._timer = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._clock_msg, self._odom_msg = ClockBuilder(), OdometryBuilder()
-        self._markers_msg = DynamicMarkersBuilder()
+        self._odom_msg, self._markers_msg = OdometryBuilder(), DynamicMarkersBuilder()
+        self._readers = Readers()
 
     # --- set-up ---------------------------------------------------------------------------------
     def attach(self, session) -> None:
@@ -62,14 +64,15 @@ class WorldNode(Node):
         self.add_on_set_parameters_callback(guard.on_set)
 
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", STEP_QOS_DEPTH)
-        self.pub_odom = self.create_publisher(Odometry, "avatar/odom", STEP_QOS_DEPTH)
+        readers = self._readers
+        self.pub_odom = readers.publisher(self, "odom", Odometry, "avatar/odom", STEP_QOS_DEPTH)
         self.pub_map = self.create_publisher(OccupancyGrid, "map", LATCHED_QOS)
         # Two writers on /markers, both latched: the level (CUBE_LIST, sent at start, on a level
         # change and refreshed each second for volatile subscribers) and the moving parts.
         self.pub_level_markers = self.create_publisher(MarkerArray, "markers", LATCHED_QOS)
-        self.pub_markers = self.create_publisher(MarkerArray, "markers", LATCHED_QOS)
+        self.pub_markers = readers.publisher(self, "markers", MarkerArray, "markers", LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.pub_events = self.create_publisher(String, "events", 50)
+        self.pub_events = readers.publisher(self, "events", String, "events", 50)
 
         self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 10)
         self.create_subscription(Joy, "joy", self._on_joy, 10)
@@ -143,11 +146,14 @@ class WorldNode(Node):
         # volatile topic that loses nobody anything, as no late subscriber gets earlier messages.
         world = self.session.world
         t = world.t
-        self.pub_clock.publish(self._clock_msg.build(t))
-        if self.pub_odom.get_subscription_count():
+        self.pub_clock.publish(clock_cdr(t))
+        if not (self._readers.any or force):
+            return
+        readers = self._readers.count
+        if readers["odom"]:
             self.pub_odom.publish(self._odom_msg.build(world, t))
-        if force or self.pub_markers.get_subscription_count():
+        if force or readers["markers"]:
             self.pub_markers.publish(self._markers_msg.build(world, t))
-        if events and self.pub_events.get_subscription_count():
+        if events and readers["events"]:
             for event in events:
                 self.pub_events.publish(M.event_msg(event))
