@@ -27,7 +27,8 @@ UNPACED_TICK_S = 0.001  # s: timer period when unpaced (a tick is due again as s
 
 class Pacer:
     """Step debt against the wall clock. ``step_rate()`` gives the steps per wall second wanted
-    (0 or less: unpaced); it is read at every tick, so parameter changes apply at once."""
+    (0 or less: unpaced); :meth:`steps_due` reads it (and the cap) once after each
+    :meth:`restart`, which the session calls whenever the rate or the pacing mode changes."""
 
     def __init__(self, step_rate: Callable[[], float], unpaced: Callable[[], bool]):
         self.step_rate = step_rate
@@ -35,10 +36,11 @@ class Pacer:
         self.skipped_steps = 0
         self._debt = 0.0
         self._last_wall: float | None = None
+        self._rate_cap: tuple[float, int] | None = None  # (step_rate(), max_steps_per_tick())
 
     def restart(self, now: float) -> None:
-        """Forget the debt (after a pause, a rate change or a single step)."""
-        self._last_wall, self._debt = now, 0.0
+        """Forget the debt (after a pause, a rate change or a single step); read the rate anew."""
+        self._last_wall, self._debt, self._rate_cap = now, 0.0, None
 
     def tick_period(self) -> float:
         """s of wall time between timer ticks."""
@@ -56,11 +58,13 @@ class Pacer:
         if self._last_wall is None:
             self._last_wall = now
             return 1
+        if self._rate_cap is None:
+            self._rate_cap = (self.step_rate(), self.max_steps_per_tick())
+        rate, cap = self._rate_cap
         elapsed = max(0.0, now - self._last_wall)
         self._last_wall = now
-        self._debt += elapsed * self.step_rate()
+        self._debt += elapsed * rate
         n = int(math.floor(self._debt + 0.5))
-        cap = self.max_steps_per_tick()
         if n > cap:
             self.skipped_steps += n - cap
             self._debt = 0.0

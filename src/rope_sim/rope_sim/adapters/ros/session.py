@@ -122,8 +122,10 @@ class SimSession:
         took = time.perf_counter() - t0
         self.stats_window.add(took)
         events = self._pop_events()
-        self.recording.step(self.world, events, took)
-        self._notify_state(events)
+        if self.recording.observer is not None:
+            self.recording.step(self.world, events, took)
+        for fn in self.on_state:
+            fn(events)
 
     # --- input --------------------------------------------------------------------------------
     def _apply_input(self, now: float) -> None:
@@ -199,8 +201,9 @@ class SimSession:
             self._notify_state(events)
 
     def _pop_events(self) -> list:
-        events = self._extra_events + self.world.pop_events()
-        self._extra_events = []
+        events = self.world.pop_events()
+        if self._extra_events:
+            events, self._extra_events = self._extra_events + events, []
         return events
 
     def _notify_state(self, events: list) -> None:
