@@ -811,10 +811,12 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         probe.executor.add_node(rope_node)
         sent = {"markers": 0, "path": 0, "odom": 0, "clock": 0}
         for node, attr, key in ((world_node, "pub_markers", "markers"), (rope_node, "pub_path", "path"),
-                                (world_node, "pub_odom", "odom"), (world_node, "pub_clock", "clock")):
+                                (world_node, "pub_odom", "odom")):
             pub = getattr(node, attr)
             real = pub.publish
             pub.publish = lambda msg, real=real, key=key: (sent.__setitem__(key, sent[key] + 1), real(msg))
+        real_clock = world_node._send_clock  # /clock goes out as bytes, past Publisher.publish
+        world_node._send_clock = lambda raw: (sent.__setitem__("clock", sent["clock"] + 1), real_clock(raw))
         session.set_paused(True)
         for _ in range(20):
             assert session.step_once().ok

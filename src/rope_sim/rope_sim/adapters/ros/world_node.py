@@ -64,6 +64,9 @@ class WorldNode(Node):
         self.add_on_set_parameters_callback(guard.on_set)
 
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", STEP_QOS_DEPTH)
+        # Serialised bytes straight to the native publisher: Publisher.publish adds a use-count
+        # guard and type checks on every step; this node's publishers live until the spin ended.
+        self._send_clock = self.pub_clock.handle.publish_raw
         readers = self._readers
         self.pub_odom = readers.publisher(self, "odom", Odometry, "avatar/odom", STEP_QOS_DEPTH)
         self.pub_map = self.create_publisher(OccupancyGrid, "map", LATCHED_QOS)
@@ -146,7 +149,7 @@ class WorldNode(Node):
         # volatile topic that loses nobody anything, as no late subscriber gets earlier messages.
         world = self.session.world
         t = world.t
-        self.pub_clock.publish(clock_cdr(t))
+        self._send_clock(clock_cdr(t))
         if not (self._readers.any or force):
             return
         readers = self._readers.count
