@@ -194,6 +194,22 @@ def test_pause_step_and_input_timeout_in_the_core():
     assert core.release().message == "no rope"
 
 
+def test_pacer_owes_the_wall_clock_steps_exactly_over_irregular_ticks():
+    from rope_sim.adapters.ros.pacing import Pacer
+
+    rng = np.random.default_rng(3)
+    pacer = Pacer(lambda: 60.0, lambda: False)
+    now, total = 50.0, pacer.steps_due(50.0)  # the first tick runs one step
+    for gap in rng.uniform(0.2, 2.6, 3000) / 60.0:  # early, late, never beyond the catch-up window
+        now += gap
+        n = pacer.steps_due(now)
+        assert 0 <= n <= 3
+        total += n
+    assert abs(total - 1 - (now - 50.0) * 60.0) <= 0.5  # nothing lost or invented over 3000 ticks
+    assert pacer.steps_due(now - 1.0) == 0  # a wall clock that went back owes nothing
+    assert pacer.skipped_steps == 0
+
+
 def test_core_rate_changes_notify_the_timer():
     core = _core()
     calls = []

@@ -61,13 +61,13 @@ class Pacer:
         if self._rate_cap is None:
             self._rate_cap = (self.step_rate(), self.max_steps_per_tick())
         rate, cap = self._rate_cap
-        elapsed = max(0.0, now - self._last_wall)
+        elapsed = now - self._last_wall
         self._last_wall = now
-        self._debt += elapsed * rate
-        n = int(math.floor(self._debt + 0.5))
+        debt = self._debt + elapsed * rate if elapsed > 0.0 else self._debt
+        n = int(debt + 0.5)  # round half up: debt stays >= -0.5, so int() is floor() here
         if n > cap:
             self.skipped_steps += n - cap
             self._debt = 0.0
             return cap
-        self._debt -= n
-        return max(n, 0)
+        self._debt = debt - n
+        return n
