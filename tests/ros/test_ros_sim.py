@@ -852,6 +852,14 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         session.set_paused(False)
         before, n = dict(sent), session.tick()  # one unpaced slice: many steps, each one published
         assert n > 1 and {k: sent[k] - before[k] for k in sent} == {"markers": n, "path": n, "odom": n, "clock": n}
+        for key in ("/markers", "/rope/path", "/avatar/odom"):  # the readers leave: sending stops
+            probe.node.destroy_subscription(probe._subs.pop(key))
+        assert probe.wait_for(lambda: not world_node._readers.any and not rope_node._readers.any)
+        session.set_paused(True)
+        before = dict(sent)
+        for _ in range(3):
+            session.step_once()
+        assert {k: sent[k] - before[k] for k in sent} == {"markers": 0, "path": 0, "odom": 0, "clock": 3}
         probe.executor.remove_node(world_node)
         probe.executor.remove_node(rope_node)
         world_node.destroy_node()

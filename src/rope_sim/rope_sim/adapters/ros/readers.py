@@ -18,14 +18,13 @@ class Readers:
     """Matched-subscription counts of a node's gated publishers, by key.
 
     ``publisher(node, key, msg_type, topic, qos)`` creates the publisher; ``count[key]`` is its
-    matched subscriptions and ``any`` is true while any of them has one. ``on_change`` (optional)
-    is called after a count changed, on the executor thread.
+    matched subscriptions and ``any`` is true while any of them has one (both updated on the
+    executor thread).
     """
 
-    def __init__(self, on_change=None) -> None:
+    def __init__(self) -> None:
         self.count: dict[str, int] = {}
         self.any = False
-        self.on_change = on_change
 
     def publisher(self, node, key: str, msg_type, topic: str, qos):
         self.count[key] = 0
@@ -37,5 +36,3 @@ class Readers:
     def _matched(self, key: str, count: int) -> None:
         self.count[key] = int(count)
         self.any = any(self.count.values())
-        if self.on_change is not None:
-            self.on_change()

@@ -9,8 +9,7 @@ to the node's namespace; ``/clock`` is absolute):
 
 Per-step topics but ``/clock`` are built and sent only while someone subscribes (the level
 markers and ``map`` on a level change in any case, as they are latched); who subscribes is kept
-from DDS matched events (:mod:`.readers`). See docs/ros.md for types,
-units and frames.
+from DDS matched events (:mod:`.readers`). See docs/ros.md for types, units and frames.
 """
 from __future__ import annotations
 
