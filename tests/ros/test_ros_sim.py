@@ -194,6 +194,22 @@ def test_pause_step_and_input_timeout_in_the_core():
     assert core.release().message == "no rope"
 
 
+def test_pacer_owes_the_wall_clock_steps_exactly_over_irregular_ticks():
+    from rope_sim.adapters.ros.pacing import Pacer
+
+    rng = np.random.default_rng(3)
+    pacer = Pacer(lambda: 60.0, lambda: False)
+    now, total = 50.0, pacer.steps_due(50.0)  # the first tick runs one step
+    for gap in rng.uniform(0.2, 2.6, 3000) / 60.0:  # early, late, never beyond the catch-up window
+        now += gap
+        n = pacer.steps_due(now)
+        assert 0 <= n <= 3
+        total += n
+    assert abs(total - 1 - (now - 50.0) * 60.0) <= 0.5  # nothing lost or invented over 3000 ticks
+    assert pacer.steps_due(now - 1.0) == 0  # a wall clock that went back owes nothing
+    assert pacer.skipped_steps == 0
+
+
 def test_core_rate_changes_notify_the_timer():
     core = _core()
     calls = []
@@ -403,6 +419,19 @@ def test_state_builders_reuse_messages_and_match_fresh_ones():
     world.step()
     assert path_b.build(world, world.t).poses == []
     assert {m.ns: m.action for m in markers_b.build(world, world.t).markers}["rope"] == 2  # DELETE
+
+
+def test_clock_bytes_are_the_serialised_clock_message():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from rope_sim.adapters.ros import messages as M
+    from rope_sim.adapters.ros.state_msgs import clock_cdr
+
+    for t in (0.0, 1 / 60, 12.5, 1234.999999999, 3.0e6 + 0.25, -1.0):
+        assert clock_cdr(t) == serialize_message(M.clock_msg(t)), t
+        assert deserialize_message(clock_cdr(t), Clock) == M.clock_msg(t)
+    assert deserialize_message(clock_cdr(7.25), Clock).clock.nanosec == 250_000_000
 
 
 # =================================================================================================
@@ -778,7 +807,9 @@ def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_doma
 
 @pytest.mark.ros
 def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
-    """/markers, /rope/path, /avatar/odom are sent only with a subscriber; /clock always."""
+    """/markers, /rope/path, /avatar/odom are sent only with a subscriber; /clock always. The
+    nodes learn of subscribers from matched events, so the probe's executor spins them too (as the
+    sim's does); the counts are taken around the steps only, not the waits (their timers run then)."""
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
     from visualization_msgs.msg import MarkerArray
@@ -792,12 +823,16 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         session = SimSession(load_level(find_level("default")), {})
         world_node.attach(session)
         rope_node.attach(session)
+        probe.executor.add_node(world_node)
+        probe.executor.add_node(rope_node)
         sent = {"markers": 0, "path": 0, "odom": 0, "clock": 0}
         for node, attr, key in ((world_node, "pub_markers", "markers"), (rope_node, "pub_path", "path"),
-                                (world_node, "pub_odom", "odom"), (world_node, "pub_clock", "clock")):
+                                (world_node, "pub_odom", "odom")):
             pub = getattr(node, attr)
             real = pub.publish
             pub.publish = lambda msg, real=real, key=key: (sent.__setitem__(key, sent[key] + 1), real(msg))
+        real_clock = world_node._send_clock  # /clock goes out as bytes, past Publisher.publish
+        world_node._send_clock = lambda raw: (sent.__setitem__("clock", sent["clock"] + 1), real_clock(raw))
         session.set_paused(True)
         for _ in range(20):
             assert session.step_once().ok
@@ -805,16 +840,28 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         probe.listen("/markers", MarkerArray, LATCHED_QOS)
         probe.listen("/rope/path", PathMsg)
         probe.listen("/avatar/odom", Odometry)
-        assert probe.wait_for(lambda: world_node.pub_markers.get_subscription_count() > 0
-                              and rope_node.pub_path.get_subscription_count() > 0
-                              and world_node.pub_odom.get_subscription_count() > 0)
+        assert probe.wait_for(lambda: world_node._readers.count["markers"] > 0
+                              and rope_node._readers.count["path"] > 0
+                              and world_node._readers.count["odom"] > 0)
+        assert world_node.pub_odom.get_subscription_count() > 0
+        before = dict(sent)
         for _ in range(5):
             session.step_once()
-        assert sent == {"markers": 5, "path": 5, "odom": 5, "clock": 25}
+        assert {k: sent[k] - before[k] for k in sent} == {"markers": 5, "path": 5, "odom": 5, "clock": 5}
         session.set_params({"sim.unpaced": True})
         session.set_paused(False)
         before, n = dict(sent), session.tick()  # one unpaced slice: many steps, each one published
         assert n > 1 and {k: sent[k] - before[k] for k in sent} == {"markers": n, "path": n, "odom": n, "clock": n}
+        for key in ("/markers", "/rope/path", "/avatar/odom"):  # the readers leave: sending stops
+            probe.node.destroy_subscription(probe._subs.pop(key))
+        assert probe.wait_for(lambda: not world_node._readers.any and not rope_node._readers.any)
+        session.set_paused(True)
+        before = dict(sent)
+        for _ in range(3):
+            session.step_once()
+        assert {k: sent[k] - before[k] for k in sent} == {"markers": 0, "path": 0, "odom": 0, "clock": 3}
+        probe.executor.remove_node(world_node)
+        probe.executor.remove_node(rope_node)
         world_node.destroy_node()
         rope_node.destroy_node()
     finally:
