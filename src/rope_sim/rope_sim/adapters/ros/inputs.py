@@ -102,6 +102,8 @@ class InputWatchdog:
         return [s for s, v in self._held.items() if now - v[3] <= self.timeout]
 
     def held(self, now: float) -> tuple[float, float, bool]:
+        if not self._held:  # (no source has sent anything: the idle sim's every step)
+            return 0.0, 0.0, False
         mx = my = 0.0
         jump = False
         for source in self.fresh(now):
