@@ -807,11 +807,12 @@ def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_doma
 
 @pytest.mark.ros
 def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
-    """/markers, /rope/path, /avatar/odom are sent only with a subscriber; /clock always. The
+    """/markers, /rope/path, /avatar/odom and /clock are sent only with a subscriber. The
     nodes learn of subscribers from matched events, so the probe's executor spins them too (as the
     sim's does); the counts are taken around the steps only, not the waits (their timers run then)."""
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
+    from rosgraph_msgs.msg import Clock
     from visualization_msgs.msg import MarkerArray
 
     from rope_sim.adapters.ros.rope_node import RopeNode
@@ -836,13 +837,15 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         session.set_paused(True)
         for _ in range(20):
             assert session.step_once().ok
-        assert sent == {"markers": 0, "path": 0, "odom": 0, "clock": 20}
+        assert sent == {"markers": 0, "path": 0, "odom": 0, "clock": 0}
         probe.listen("/markers", MarkerArray, LATCHED_QOS)
         probe.listen("/rope/path", PathMsg)
         probe.listen("/avatar/odom", Odometry)
+        probe.listen("/clock", Clock)
         assert probe.wait_for(lambda: world_node._readers.count["markers"] > 0
                               and rope_node._readers.count["path"] > 0
-                              and world_node._readers.count["odom"] > 0)
+                              and world_node._readers.count["odom"] > 0
+                              and world_node._readers.count["clock"] > 0)
         assert world_node.pub_odom.get_subscription_count() > 0
         before = dict(sent)
         for _ in range(5):
@@ -852,14 +855,14 @@ def test_per_step_topics_are_built_only_while_someone_subscribes(ros_domain_id):
         session.set_paused(False)
         before, n = dict(sent), session.tick()  # one unpaced slice: many steps, each one published
         assert n > 1 and {k: sent[k] - before[k] for k in sent} == {"markers": n, "path": n, "odom": n, "clock": n}
-        for key in ("/markers", "/rope/path", "/avatar/odom"):  # the readers leave: sending stops
+        for key in ("/markers", "/rope/path", "/avatar/odom", "/clock"):  # the readers leave: sending stops
             probe.node.destroy_subscription(probe._subs.pop(key))
         assert probe.wait_for(lambda: not world_node._readers.any and not rope_node._readers.any)
         session.set_paused(True)
         before = dict(sent)
         for _ in range(3):
             session.step_once()
-        assert {k: sent[k] - before[k] for k in sent} == {"markers": 0, "path": 0, "odom": 0, "clock": 3}
+        assert {k: sent[k] - before[k] for k in sent} == {"markers": 0, "path": 0, "odom": 0, "clock": 0}
         probe.executor.remove_node(world_node)
         probe.executor.remove_node(rope_node)
         world_node.destroy_node()

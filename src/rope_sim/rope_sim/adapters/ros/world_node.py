@@ -7,7 +7,7 @@ to the node's namespace; ``/clock`` is absolute):
 - services ``~/reset`` (std_srvs/Trigger), ``~/pause`` (std_srvs/SetBool), ``~/step`` (Trigger);
 - publishes ``/clock``, ``avatar/odom``, ``map`` (latched), ``markers``, ``diagnostics``, ``events``.
 
-Per-step topics but ``/clock`` are built and sent only while someone subscribes (the level
+Per-step topics, ``/clock`` too, are built and sent only while someone subscribes (the level
 markers and ``map`` on a level change in any case, as they are latched); who subscribes is kept
 from DDS matched events (:mod:`.readers`). See docs/ros.md for types, units and frames.
 """
@@ -62,11 +62,11 @@ class WorldNode(Node):
         self.add_pre_set_parameters_callback(guard.pre_set)
         self.add_on_set_parameters_callback(guard.on_set)
 
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", STEP_QOS_DEPTH)
+        readers = self._readers
+        self.pub_clock = readers.publisher(self, "clock", ClockMsg, "/clock", STEP_QOS_DEPTH)
         # Serialised bytes straight to the native publisher: Publisher.publish adds a use-count
         # guard and type checks on every step; this node's publishers live until the spin ended.
         self._send_clock = self.pub_clock.handle.publish_raw
-        readers = self._readers
         self.pub_odom = readers.publisher(self, "odom", Odometry, "avatar/odom", STEP_QOS_DEPTH)
         self.pub_map = self.create_publisher(OccupancyGrid, "map", LATCHED_QOS)
         # Two writers on /markers, both latched: the level (CUBE_LIST, sent at start, on a level
@@ -144,14 +144,15 @@ class WorldNode(Node):
         self.pub_level_markers.publish(self._level_markers)
 
     def _publish_state(self, events, force: bool = False) -> None:
-        # /clock always (it is the sim's heartbeat). The rest only to matched subscribers: for a
-        # volatile topic that loses nobody anything, as no late subscriber gets earlier messages.
-        world = self.session.world
-        t = world.t
-        self._send_clock(clock_cdr(t))
+        # Only to matched subscribers, /clock too: for a volatile topic that loses nobody
+        # anything, as no late subscriber gets earlier messages (a client on sim time subscribes).
         if not (self._readers.any or force):
             return
+        world = self.session.world
+        t = world.t
         readers = self._readers.count
+        if force or readers["clock"]:
+            self._send_clock(clock_cdr(t))
         if readers["odom"]:
             self.pub_odom.publish(self._odom_msg.build(world, t))
         if force or readers["markers"]:
