@@ -93,12 +93,13 @@ def _grid_level(n: int) -> Level:
 
 
 def level_size(quick: bool) -> list[dict]:
+    """Every size's worlds in one side-by-side run: the goal compares sizes, so a slow spell of
+    the machine must not fall on one size's chunks only."""
     sizes = (24, 96) if quick else (24, 48, 96, 192, 384)
-    rows = []
+    steppers, levels = {}, {}
     for n in R.progress(sizes, "scaling: level size", quiet=True):
-        level = _grid_level(n)
+        level = levels[n] = _grid_level(n)
         anchor = (6.0, (n - 4) * 0.5)
-        steppers = {}
         for kind, opt in (("spring", WorldOptions()), ("straight", WorldOptions()),
                           ("straight", WorldOptions(corner_query="scan")), ("spring", WorldOptions(merge_tiles=False))):
             th = math.radians(50)
@@ -107,12 +108,10 @@ def level_size(quick: bool) -> list[dict]:
             assert w.attach(anchor).ok
             name = kind + ("" if opt == WorldOptions() else
                            (" scan" if opt.corner_query == "scan" else " per-tile shapes"))
-            steppers[name] = w.step
-        t = side_by_side(steppers, frames=10 if quick else 20, k=3 if quick else K)
-        for name, v in t.items():
-            rows.append({"measure": "level size", "variant": name, "x": level.tile_count, "grid": f"{n}x{n}",
-                         "us_per_step": v * 1e6, "rtf": 1.0 / (60 * v)})
-    return rows
+            steppers[(n, name)] = w.step
+    t = side_by_side(steppers, frames=10 if quick else 20, k=3 if quick else K)
+    return [{"measure": "level size", "variant": name, "x": levels[n].tile_count, "grid": f"{n}x{n}",
+             "us_per_step": v * 1e6, "rtf": 1.0 / (60 * v)} for (n, name), v in t.items()]
 
 
 class SharedSpace:
