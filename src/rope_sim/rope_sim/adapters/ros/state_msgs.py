@@ -66,8 +66,8 @@ _CDR_LE = b"\x00\x01\x00\x00"  # CDR, little endian (the numbers below are packe
 
 
 def clock_cdr(t: float) -> bytes:
-    """A rosgraph_msgs/Clock at ``t`` s, serialised as ``publish()`` would send it. The sim's
-    heartbeat goes out every step: packing 12 bytes skips the message object's conversion."""
+    """A rosgraph_msgs/Clock at ``t`` s, serialised as ``publish()`` would send it. It goes out
+    every step someone subscribes: packing 12 bytes skips the message object's conversion."""
     sec, nanosec = divmod(round(t * 1e9) if t > 0.0 else 0, 1_000_000_000)  # as stamp_of rounds
     return _CLOCK_CDR.pack(_CDR_LE, sec, nanosec)
 
