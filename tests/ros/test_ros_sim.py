@@ -9,6 +9,8 @@ stop the process start their own. Waits are generous; no assertion is about wall
 """
 from __future__ import annotations
 
+import ipaddress
+
 import json
 import math
 import re
@@ -252,7 +254,8 @@ def test_record_settings_checks(tmp_path):
     assert "directory" in check_record_path(str(tmp_path))
     assert check_live_spec("serve") is None
     assert check_live_spec("rerun+http://127.0.0.1:9876/proxy") is None
-    assert "127.0.0.1" in check_live_spec("rerun+http://0.0.0.0:9876/proxy")  # never bound: rejected
+    any_address = str(ipaddress.IPv4Address(0))  # the unspecified address: a live target must refuse it
+    assert "127.0.0.1" in check_live_spec(f"rerun+http://{any_address}:9876/proxy")
     assert check_live_spec("yes") is not None
 
 

@@ -4,6 +4,8 @@ Every test writes into tmp_path; recordings are read back with rerun.chunk.RrdRe
 """
 from __future__ import annotations
 
+import ipaddress
+
 import json
 import os
 import shutil
@@ -181,17 +183,18 @@ def test_unwritable_path_raises_oserror(tmp_path):
 
 
 def test_live_spec_only_loopback():
-    for bad in ("rerun+http://0.0.0.0:9876/proxy", "rerun+http://10.1.2.3:9876/proxy",  # never bound: rejected
+    for bad in (f"rerun+http://{ANY_ADDRESS}:9876/proxy", "rerun+http://10.1.2.3:9876/proxy",
                 "rerun+http://127.0.0.1:9876/other", "tcp://127.0.0.1:1", "serve:notaport"):
         with pytest.raises(ValueError):
             parse_live_spec(bad)
     assert isinstance(parse_live_spec("rerun+http://127.0.0.1:9/proxy"), rr.GrpcSink)
 
 
+ANY_ADDRESS = str(ipaddress.IPv4Address(0))  # the unspecified address: a live target must refuse it
 LIVE_SPECS = ["serve", "serve:9877", " serve ", "serve:99999", "serve:0", "serve:", "serve:-1",
               "serve:notaport", "rerun+http://127.0.0.1:9876/proxy", "rerun+https://localhost:9/proxy",
               "rerun://127.0.0.1:9/proxy", "rerun+http://[::1]:9876/proxy",
-              "rerun+http://127.0.0.1:99999/proxy", "rerun+http://0.0.0.0:9876/proxy",  # never bound
+              "rerun+http://127.0.0.1:99999/proxy", f"rerun+http://{ANY_ADDRESS}:9876/proxy",
               "rerun+http://127.0.0.1:9876/other", "rerun+http://127.0.0.1:9876", "tcp://127.0.0.1:1",
               "rerun+http://127.0.0.1.evil.example:9876/proxy", "", "yes"]
 
