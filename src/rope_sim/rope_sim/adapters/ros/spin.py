@@ -19,6 +19,12 @@ destroyed (SIGSEGV, about 1 signalled start in 100). A Python handler runs on th
 between bytecodes and only sets a flag, so nothing touches ROS objects concurrently with the
 teardown; the spin loop sees the flag within :data:`SPIN_STEP_S`.
 
+A teardown that hangs: rclpy and Fast DDS can, rarely, deadlock while tearing down (ros2/rclpy#456,
+#944), and a process that ignores Ctrl-C is worse than one that ends badly. So leaving a RosProcess,
+and the interpreter's exit after one, run under a deadline (:data:`SHUTDOWN_DEADLINE_S`): past it,
+``faulthandler`` prints every thread's stack to stderr (where it hung) and ends the process with
+status 1. faulthandler's timer is a native thread, so it fires even while a stuck call holds the GIL.
+
 Executors: :data:`DEFAULT_EXECUTOR` ("events", rclpy's ``EventsExecutor``) or "single"
 (``SingleThreadedExecutor``); either runs every callback of the process on one thread, so timers,
 subscriptions, services and parameter changes never run concurrently. See docs/ros.md for
@@ -26,18 +32,23 @@ the measurement behind the default.
 """
 from __future__ import annotations
 
+import atexit
+import faulthandler
 import os
 import signal
 import threading
 from typing import Iterable
 
-__all__ = ["DEFAULT_EXECUTOR", "EXECUTORS", "SPIN_STEP_S", "STOP_SIGNALS", "make_executor", "RosProcess"]
+__all__ = ["DEFAULT_EXECUTOR", "EXECUTORS", "SHUTDOWN_DEADLINE_S", "SPIN_STEP_S", "STOP_SIGNALS", "make_executor",
+           "RosProcess"]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 SPIN_STEP_S = 0.1  # s: longest single wait of the spin loop, so a stop request is seen this soon
 EXECUTORS = ("events", "single")
 DEFAULT_EXECUTOR = "events"
 EXECUTOR_ENV = "ROPE_SIM_EXECUTOR"  # overrides the default (for measuring one against the other)
+# s: the longest a teardown may take (the spin thread's join and the executor's shutdown may take 6)
+SHUTDOWN_DEADLINE_S = 10.0
 
 
 def make_executor(kind: str | None = None, context=None):
@@ -102,6 +113,7 @@ class RosProcess:
 
         signal.pthread_sigmask(signal.SIG_BLOCK, self.signals)  # a second Ctrl-C waits too
         self._stop.set()
+        watched = arm_deadline(SHUTDOWN_DEADLINE_S)
         try:
             if self._thread is not None:
                 self._thread.join(timeout=5.0)  # before the executor and the context go away
@@ -111,6 +123,9 @@ class RosProcess:
                 node.destroy_node()
             rclpy.try_shutdown()
         finally:
+            if watched:
+                faulthandler.cancel_dump_traceback_later()
+                _watch_interpreter_exit()
             for signum, handler in self._old_handlers.items():
                 signal.signal(signum, handler)
             self._old_handlers.clear()
@@ -187,6 +202,30 @@ class RosProcess:
                 if not rclpy.ok():  # the context went away under a running callback: shutdown
                     return
                 raise
+
+
+def arm_deadline(seconds: float) -> bool:
+    """End the process with status 1, every thread's stack on stderr, unless this is cancelled
+    (``faulthandler.cancel_dump_traceback_later``) within ``seconds``. False when stderr has no
+    file descriptor to write to (then nothing is armed)."""
+    import sys
+
+    try:
+        faulthandler.dump_traceback_later(seconds, exit=True, file=sys.stderr)
+    except (AttributeError, OSError, RuntimeError, ValueError):  # (io.UnsupportedOperation too)
+        return False
+    return True
+
+
+_EXIT_WATCHED = []
+
+
+def _watch_interpreter_exit() -> None:
+    """Once per process: the interpreter's exit (the finalizers of rclpy's and DDS's objects) runs
+    under the deadline too. atexit runs before the modules are torn down."""
+    if not _EXIT_WATCHED:
+        _EXIT_WATCHED.append(True)
+        atexit.register(arm_deadline, SHUTDOWN_DEADLINE_S)
 
 
 def _context_ok() -> bool:
