@@ -36,18 +36,22 @@ WARMED = textwrap.dedent("""
     warm_up("spring", "rigid", "straight")
 """) + SIGNATURES
 
-# every rope type through the scenes the tests and benchmarks use, the demos, and the playground
+# every rope type through the scenes the tests and benchmarks use, a level of many blocks, the demos, and the playground
 # (a rope on a moving crate, reeled in by an avatar standing on the ground); nothing warmed first
 RUN = textwrap.dedent("""
     import json, sys
     from rope_sim import scenes
     from rope_sim.core import jit
     from rope_sim.core import scenario as S
+    from rope_sim.core.world import World
     S.warm_up = lambda *kinds, **kw: 0.0
     for kind in ("spring", "rigid", "straight"):
         for world in (scenes.pendulum(kind), scenes.hanging(kind), scenes.peg_pendulum(kind),
                       scenes.pendulum(kind, 10.0, 60.0, {"rope.segment_length": 0.1})):
             world.step(300)
+        big = World(scenes.lattice_level(64), {"rope.type": kind}, (10.0, 20.0))  # (its block grid)
+        assert big.attach((6.0, 30.0)).ok
+        big.step(300)
         S.run(S.load_scenario(sys.argv[1] + f"/scenarios/demo_{kind}.yaml"))
         S.run(S.parse_scenario({
             "level": sys.argv[1] + "/levels/playground.tmx", "duration": 3.0, "params": {"rope.type": kind},

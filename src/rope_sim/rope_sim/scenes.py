@@ -35,6 +35,22 @@ def open_box(extra_solid: list[tuple[int, int]] | None = None) -> Level:
     return Level.from_grid(solid, TILE, spawn=(BOX_W / 2, TILE + 0.5))
 
 
+def lattice_level(n: int) -> Level:
+    """n x n tiles of 0.5 m: walls, a ceiling slab at the top left (underside at y = (n - 4) / 2)
+    and pegs on a lattice, kept out of the 10 m x 10 m corner under the slab where a rope hangs
+    from (6, (n - 4) / 2): a level of many blocks (the level-size benchmark's)."""
+    g = np.zeros((n, n), dtype=bool)
+    g[0, :] = g[-1, :] = True
+    g[:, 0] = g[:, -1] = True
+    top = n - 4
+    g[top:top + 2, 4:20] = True
+    yy, xx = np.mgrid[0:n, 0:n]
+    lattice = (yy % 4 == 2) & (xx % 4 == 2)
+    near = (xx < 24) & (yy > top - 24)
+    g |= lattice & ~near
+    return Level.from_grid(g, 0.5, spawn=(6.0, top * 0.5 - 6.0))
+
+
 def pendulum(kind: str, length: float = 6.0, angle_deg: float = 60.0,
              params: Mapping[str, Any] | None = None, level: Level | None = None,
              anchor: tuple[float, float] = ANCHOR) -> World:

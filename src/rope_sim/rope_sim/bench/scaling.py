@@ -6,7 +6,7 @@ chunk time over ``K`` chunks (the machine is shared, so noise only ever adds tim
 
 - segments: a spring and a rigid rope of 10 m released at 60° with 5..200 segments
   (rope.segment_length = 10 m / n), and the PinJoint chain of the same geometry;
-- level size: square levels from Level.from_grid (walls, a ceiling slab and a lattice of pegs
+- level size: square levels from scenes.lattice_level (walls, a ceiling slab and a lattice of pegs
   everywhere but near the rope) of 24² .. 384² tiles; a spring rope and a straight rope swing
   in the same place in each;
 - ropes: N worlds stepped one after the other (what N independent simulations cost), and N
@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from .. import scenes
-from ..core.level import Level, load_level
+from ..core.level import load_level
 from ..core.world import World, WorldOptions
 from . import baselines as B
 from . import report as R
@@ -78,27 +78,13 @@ def segments(quick: bool) -> list[dict]:
     return rows
 
 
-def _grid_level(n: int) -> Level:
-    """n x n tiles of 0.5 m: walls, a ceiling slab at the top left, pegs on a lattice far from the rope."""
-    g = np.zeros((n, n), dtype=bool)
-    g[0, :] = g[-1, :] = True
-    g[:, 0] = g[:, -1] = True
-    top = n - 4
-    g[top:top + 2, 4:20] = True  # slab: underside at y = top * 0.5
-    yy, xx = np.mgrid[0:n, 0:n]
-    lattice = (yy % 4 == 2) & (xx % 4 == 2)
-    near = (xx < 24) & (yy > top - 24)  # keep the rope's 10 m x 10 m corner free
-    g |= lattice & ~near
-    return Level.from_grid(g, 0.5, spawn=(6.0, top * 0.5 - 6.0))
-
-
 def level_size(quick: bool) -> list[dict]:
     """Every size's worlds in one side-by-side run: the goal compares sizes, so a slow spell of
     the machine must not fall on one size's chunks only."""
     sizes = (24, 96) if quick else (24, 48, 96, 192, 384)
     steppers, levels = {}, {}
     for n in R.progress(sizes, "scaling: level size", quiet=True):
-        level = levels[n] = _grid_level(n)
+        level = levels[n] = scenes.lattice_level(n)
         anchor = (6.0, (n - 4) * 0.5)
         for kind, opt in (("spring", WorldOptions()), ("straight", WorldOptions()),
                           ("straight", WorldOptions(corner_query="scan")), ("spring", WorldOptions(merge_tiles=False))):
@@ -258,7 +244,7 @@ def skips(quick: bool, tmp: str) -> tuple[list[dict], list[str]]:
     add("rope work", side_by_side({"no rope": a.step, "50-point spring rope": _swinger(b),
                                    "bare pymunk space (no World)": bare}, frames, k), "no rope")
     # corner query
-    level = _grid_level(96 if quick else 192)
+    level = scenes.lattice_level(96 if quick else 192)
     anchor = (6.0, (level.solid.shape[0] - 4) * 0.5)
     ws = {}
     for q in ("grid", "scan"):

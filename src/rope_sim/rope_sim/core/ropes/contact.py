@@ -9,6 +9,8 @@ chain conforms to the block over a few substeps.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..jit import kernel
@@ -16,6 +18,9 @@ from .motion_kernels import movable_bounds
 
 
 CANDIDATE_MARGIN = 1.0  # m: the candidate blocks are found for the points' box grown by this
+GRID_MIN_BLOCKS = 64  # below this many blocks one vectorised scan of them all costs about what the grid does
+GRID_CELL = 2.0  # m: the grid's cell: a box the rope or the avatar looks up spans a few
+GRID_MAX_CELLS = 1 << 20  # a larger level gets larger cells
 
 
 class BlockSet:
@@ -29,10 +34,15 @@ class BlockSet:
         # within a box CANDIDATE_MARGIN larger than theirs: finding them is most of a push-out
         # that moves nothing (a rope moves centimetres a substep).
         self._cand: tuple | None = None
+        # a large level's blocks by grid cell, so that a look-up costs what the box holds, not the level
+        self._grid = BlockGrid(self.rows) if arr.shape[0] >= GRID_MIN_BLOCKS else None
 
     def near(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray:
-        """Indices of the blocks overlapping a box (the rope's bounds)."""
-        return np.flatnonzero((self.x0 < hi_x) & (self.x1 > lo_x) & (self.y0 < hi_y) & (self.y1 > lo_y))
+        """Indices of the blocks overlapping a box (the rope's bounds), in ascending order."""
+        found = None if self._grid is None else self._grid.near(self.rows, lo_x, lo_y, hi_x, hi_y)
+        if found is None:
+            return np.flatnonzero((self.x0 < hi_x) & (self.x1 > lo_x) & (self.y0 < hi_y) & (self.y1 > lo_y))
+        return found
 
     def _candidates(self, count, radius, movable, lo_x, hi_x, lo_y, hi_y) -> tuple:
         rad = np.broadcast_to(np.asarray(radius, dtype=float), (count,))
@@ -77,6 +87,86 @@ class BlockSet:
             return z, False
         out, touched = push_out_kernel(zf, rad, mov, self.x0, self.y0, self.x1, self.y1, idx)
         return (out.view(np.complex128), True) if touched else (z, False)
+
+
+class BlockGrid:
+    """The blocks (x0, y0, x1, y1 rows) listed by the cells of a uniform grid their bounds overlap.
+
+    A cell's index along x is floor((x - origin) / cell), a monotone function of x, so a block that
+    overlaps a box has a cell in the box's range of cells: the cells' blocks include every block
+    that overlaps it, and the exact test then leaves exactly those. Cells are stored row by row
+    (CSR), so the cells of one row of the box are one slice.
+    """
+
+    def __init__(self, rows: np.ndarray, cell: float = GRID_CELL):
+        x0, y0, x1, y1 = rows
+        self.ox, self.oy = float(x0.min()), float(y0.min())
+        span = max(float(x1.max()) - self.ox, float(y1.max()) - self.oy, cell)
+        self.cell = max(cell, span / math.sqrt(GRID_MAX_CELLS))
+        c = self.cell
+        cx0, cx1 = np.floor((x0 - self.ox) / c).astype(np.intp), np.floor((x1 - self.ox) / c).astype(np.intp)
+        cy0, cy1 = np.floor((y0 - self.oy) / c).astype(np.intp), np.floor((y1 - self.oy) / c).astype(np.intp)
+        self.nx, self.ny = int(cx1.max()) + 1, int(cy1.max()) + 1
+        wide = cx1 - cx0 + 1
+        counts = wide * (cy1 - cy0 + 1)
+        block = np.repeat(np.arange(len(x0), dtype=np.intp), counts)
+        k = np.arange(int(counts.sum()), dtype=np.intp) - np.repeat(np.cumsum(counts) - counts, counts)
+        cells = (cy0[block] + k // wide[block]) * self.nx + cx0[block] + k % wide[block]
+        order = np.lexsort((block, cells))  # by cell, then by block
+        self.blocks = block[order]
+        self.start = np.searchsorted(cells[order], np.arange(self.nx * self.ny + 1))
+        self._seen = np.zeros(len(x0), dtype=np.int64)  # grid_near's marks and scratch
+        self._out = np.empty(len(x0), dtype=np.intp)
+        self._stamp = 0
+
+    def cells(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> tuple[int, int, int, int] | None:
+        """The range of cells (i0, i1, j0, j1, inclusive) a box spans, clipped to the grid (empty
+        when i0 > i1 or j0 > j1); None for a box that is not finite (the caller scans instead:
+        its comparisons give what they give)."""
+        if not (math.isfinite(lo_x) and math.isfinite(lo_y) and math.isfinite(hi_x) and math.isfinite(hi_y)):
+            return None
+        c = self.cell
+        try:
+            return (max(math.floor((lo_x - self.ox) / c), 0), min(math.floor((hi_x - self.ox) / c), self.nx - 1),
+                    max(math.floor((lo_y - self.oy) / c), 0), min(math.floor((hi_y - self.oy) / c), self.ny - 1))
+        except OverflowError:  # (a difference past the largest float)
+            return None
+
+    def near(self, rows: np.ndarray, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray | None:
+        """BlockSet.near for the blocks ``rows`` this grid was made of, or None (``cells``)."""
+        span = self.cells(lo_x, lo_y, hi_x, hi_y)
+        if span is None:
+            return None
+        if span[0] > span[1] or span[2] > span[3]:
+            return np.zeros(0, dtype=np.intp)
+        self._stamp += 1
+        return grid_near(rows, self.blocks, self.start, self.nx, *span, lo_x, lo_y, hi_x, hi_y, self._seen,
+                         self._stamp, self._out)
+
+
+@kernel
+def grid_near(rows, blocks, start, nx, i0, i1, j0, j1, lo_x, lo_y, hi_x, hi_y, seen, stamp, out):
+    """The blocks listed in cells i0..i1 × j0..j1 of a BlockGrid that overlap the box, ascending.
+    ``seen`` (one per block) marks the ones tested in this query (``stamp``, new per query);
+    ``out`` is scratch of one per block."""
+    count = 0
+    for j in range(j0, j1 + 1):
+        for k in range(start[j * nx + i0], start[j * nx + i1 + 1]):
+            b = blocks[k]
+            if seen[b] == stamp:
+                continue
+            seen[b] = stamp
+            if rows[0, b] < hi_x and rows[2, b] > lo_x and rows[1, b] < hi_y and rows[3, b] > lo_y:
+                out[count] = b
+                count += 1
+    return np.sort(out[:count])
+
+
+def warm_up() -> None:
+    """Compile, or load from numba's cache, grid_near with the argument types of BlockSet.near's
+    calls (only a level of GRID_MIN_BLOCKS blocks or more calls it)."""
+    rows = np.array([[0.0, 2.0], [0.0, 0.0], [1.0, 3.0], [1.0, 1.0]])
+    BlockGrid(rows).near(rows, 0.5, 0.5, 2.5, 0.5)
 
 
 @kernel

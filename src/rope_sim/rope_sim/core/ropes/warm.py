@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .. import jit
-from . import body_mirror, chain_solver, projection, straight_kernels, substep_kernels
+from . import body_mirror, chain_solver, contact, projection, straight_kernels, substep_kernels
 from .contact import BlockSet
 from .grip import holds
 
@@ -74,6 +74,7 @@ def _chain_motion() -> None:
         x0, y0, x1, y1 = 0.4, -0.6, 0.6, -0.4
 
     BlockSet([_Block()]).push_out(z, np.full(4, 0.05), np.array([False, True, True, True]))
+    contact.warm_up()  # (a large level's block look-up)
 
 
 def _explicit_springs() -> None:
@@ -84,6 +85,7 @@ def _explicit_springs() -> None:
 def _straight() -> None:
     projection.warm_up()
     straight_kernels.warm_up()
+    contact.warm_up()  # (the avatar's block look-up on a large level)
 
 
 @dataclass(frozen=True)
