@@ -186,3 +186,32 @@ def test_the_source_digest_covers_the_files_that_define_kernels_only(tmp_path):
     assert jit.kernel_sources_digest(tmp_path) == before
     kern.write_text("@kernel\ndef f(x):\n    return x + 1\n")
     assert jit.kernel_sources_digest(tmp_path) != before
+
+
+def test_free_cores_are_the_ones_idle_now_not_the_minute_old_load_average(monkeypatch):
+    from rope_sim.core.ropes import warm
+
+    samples = iter([(1000, 400), (1100, 450)])  # 100 ticks over the window, 50 of them idle
+    busy = warm.busy_cores(0.0, read=lambda: next(samples))
+    assert busy == pytest.approx(0.5 * (os.cpu_count() or 1))
+    assert warm.busy_cores(0.0, read=lambda: (5, 5)) is None  # the clock did not tick
+    assert warm.busy_cores(0.0, read=lambda: (_ for _ in ()).throw(OSError("no /proc"))) is None
+
+    monkeypatch.delenv(warm.WORKERS_ENV, raising=False)
+    monkeypatch.setattr(warm.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.setattr(warm.os, "getloadavg", lambda: (1.9, 1.9, 1.9))  # a busy minute just ended
+    monkeypatch.setattr(warm, "busy_cores", lambda: 0.1)  # ... and the cores are idle now
+    assert warm._worker_count(None) == 2
+    monkeypatch.setattr(warm, "busy_cores", lambda: 1.2)  # one core taken by another job
+    assert warm._worker_count(None) == 1
+    monkeypatch.setattr(warm, "busy_cores", lambda: None)  # no /proc/stat: the load average
+    assert warm._worker_count(None) == 1
+    assert warm._worker_count(3) == 3
+
+
+def test_a_start_that_compiles_nothing_does_not_watch_the_cores(monkeypatch):
+    from rope_sim.core.ropes import warm
+
+    warm.prepare("straight")  # (compiled or loaded now)
+    monkeypatch.setattr(warm, "busy_cores", lambda: pytest.fail("a cached start waited to count the cores"))
+    assert warm.prepare("straight").compiled == []

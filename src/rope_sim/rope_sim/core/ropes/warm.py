@@ -30,6 +30,7 @@ from .grip import holds
 
 KINDS = ("spring", "rigid", "straight")
 WORKERS_ENV = "ROPE_SIM_WARM_WORKERS"  # most worker processes for a first start; 0 or 1: compile in-process
+BUSY_WINDOW_S = 0.1  # s: how long a first start watches the cores' use before it chooses its workers
 
 
 def _chain_projection() -> None:
@@ -134,7 +135,7 @@ def prepare(*kinds: str, explicit: bool = False, workers: int | None = None) -> 
     report = Report()
     if jit.ENABLED:
         report.compiled = [j for j in names if not _loads(j)]
-        n = min(_worker_count(workers), len(report.compiled))
+        n = min(_worker_count(workers), len(report.compiled)) if report.compiled else 0  # (a cached start never waits)
         if n > 1:
             report.worker_signatures, report.worker_errors = _compile_in_workers(report.compiled, n)
             report.workers = len(report.worker_signatures)
@@ -160,9 +161,12 @@ def _loads(name: str) -> bool:
 
 
 def _worker_count(workers: int | None) -> int:
-    """``workers``, else ``$ROPE_SIM_WARM_WORKERS``, else the cores that are free (the cores less
-    the load average: on a busy machine more processes only share the same cores, at the extra
-    cost of each one's own start and of what every process compiles for itself)."""
+    """``workers``, else ``$ROPE_SIM_WARM_WORKERS``, else the cores that are free now (the cores
+    less those busy over the last BUSY_WINDOW_S, or less the load average where /proc/stat cannot
+    tell: on a busy machine more processes only share the same cores, at the extra cost of each
+    one's own start and of what every process compiles for itself). Not the load average first:
+    it trails a minute behind, and a start just after a busy minute would compile alone on an idle
+    machine."""
     if workers is None:
         env = os.environ.get(WORKERS_ENV, "").strip()
         if env:
@@ -173,8 +177,32 @@ def _worker_count(workers: int | None) -> int:
     if workers is not None:
         return max(0, workers)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
-    return max(1, min(cores, round(cores - load)))
+    busy = busy_cores()
+    if busy is None:
+        busy = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
+    return max(1, min(cores, round(cores - busy)))
+
+
+def _proc_stat() -> tuple[int, int]:
+    """(all, idle) CPU time of the machine so far, in clock ticks: /proc/stat's first line (user,
+    nice, system, idle, iowait, irq, softirq, steal; a hypervisor's steal counts as busy)."""
+    with open("/proc/stat") as f:
+        ticks = [int(t) for t in f.readline().split()[1:9]]
+    return sum(ticks), ticks[3] + ticks[4]
+
+
+def busy_cores(window: float = BUSY_WINDOW_S, read: Callable[[], tuple[int, int]] = _proc_stat) -> float | None:
+    """How many of the machine's cores were busy over the next ``window`` seconds (this process
+    sleeps meanwhile), or None where ``read`` fails or the clock did not tick."""
+    try:
+        all0, idle0 = read()
+        time.sleep(window)
+        all1, idle1 = read()
+    except (OSError, ValueError, IndexError):
+        return None
+    if all1 <= all0:
+        return None
+    return (1.0 - (idle1 - idle0) / (all1 - all0)) * (os.cpu_count() or 1)
 
 
 def share_out(names: list[str], n: int) -> list[list[str]]:
