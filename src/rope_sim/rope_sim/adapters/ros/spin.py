@@ -207,7 +207,8 @@ class RosProcess:
 def arm_deadline(seconds: float) -> bool:
     """End the process with status 1, every thread's stack on stderr, unless this is cancelled
     (``faulthandler.cancel_dump_traceback_later``) within ``seconds``. False when stderr has no
-    file descriptor to write to (then nothing is armed)."""
+    file descriptor to write to (then nothing is armed). faulthandler keeps one such timer per
+    process: this replaces any other."""
     import sys
 
     try:

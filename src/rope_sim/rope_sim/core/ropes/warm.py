@@ -162,8 +162,8 @@ def _loads(name: str) -> bool:
 
 def _worker_count(workers: int | None) -> int:
     """``workers``, else ``$ROPE_SIM_WARM_WORKERS``, else the cores that are free now (the cores
-    less those busy over the last BUSY_WINDOW_S, or less the load average where /proc/stat cannot
-    tell: on a busy machine more processes only share the same cores, at the extra cost of each
+    less those busy during a BUSY_WINDOW_S look at /proc/stat, or less the load average where that
+    cannot tell: on a busy machine more processes only share the same cores, at the extra cost of each
     one's own start and of what every process compiles for itself). Not the load average first:
     it trails a minute behind, and a start just after a busy minute would compile alone on an idle
     machine."""
