@@ -6,10 +6,11 @@
 
 Hashes, with repr() of floats, the state after every frame (every body of the space: position,
 velocity, angle, angular velocity; the rope's points, tension, rest length, passes, wraps; the
-pending events) and the rope's points and tension after every substep, of: the rope scenes (scenes.py), every scenario in scenarios/ (samples and
-events too), and every world-running test function of tests/core/test_objects.py,
-test_straight_rope.py, test_world.py and tests/core/test_ropes.py (crates, platforms, levers, reeling, a
-grounded avatar pulled by the rope...), one case per parameter set. A test that fails is
+pending events) and the rope's points and tension after every substep, of: the rope scenes
+(scenes.py), every scenario in scenarios/ (samples and events too), and every world-running test
+function of tests/core/test_objects.py, test_straight_rope.py, test_world.py and
+tests/core/test_ropes.py (crates, platforms, levers, reeling, a grounded avatar pulled by the
+rope...), one case per parameter set. A test that fails is
 recorded as such (its hash still covers the frames it ran). About a minute on a quiet machine.
 """
 from __future__ import annotations

@@ -49,7 +49,7 @@ def _rerun_exe() -> str:
     return exe if os.access(exe, os.X_OK) else shutil.which("rerun")
 
 
-def serve_web(rrd: Path, stderr=subprocess.DEVNULL) -> tuple[subprocess.Popen, int, int, str]:
+def serve_viewer_on_loopback(rrd: Path, stderr=subprocess.DEVNULL) -> tuple[subprocess.Popen, int, int, str]:
     """Serve ``rrd`` in the rerun CLI's web viewer, bound to 127.0.0.1 only, in a process group of
     its own (``stop``). Returns (process, web viewer port, gRPC port, the viewer's URL)."""
     web = _free_port()
@@ -63,7 +63,7 @@ def serve_web(rrd: Path, stderr=subprocess.DEVNULL) -> tuple[subprocess.Popen, i
 
 
 def stop(proc: subprocess.Popen) -> None:
-    """End a process started by ``serve_web`` and its children: SIGTERM, SIGKILL after 10 s."""
+    """End a process started by ``serve_viewer_on_loopback`` and its children: SIGTERM, SIGKILL after 10 s."""
     os.killpg(proc.pid, signal.SIGTERM)
     try:
         proc.wait(timeout=10)
@@ -94,7 +94,7 @@ def screenshot(rrd: Path, out: Path, rope_type: str, width: int, height: int) ->
 
     from rope_sim.adapters.rerun_log import AVATAR_COLOR, ROPE_COLORS
 
-    proc, _, _, url = serve_web(rrd)
+    proc, _, _, url = serve_viewer_on_loopback(rrd)
     try:
         time.sleep(2.0)
         with sync_playwright() as p:

@@ -59,7 +59,7 @@ def test_web_viewer_draws_the_hanging_avatar_upright(repo_root, artifacts_dir, c
     run(load_scenario(str(repo_root / "scenarios" / "hang_still.yaml")), [RerunObserver.to_file(rrd)])
 
     tool = _screenshot_tool(repo_root)
-    proc, web, grpc, url = tool.serve_web(rrd, stderr=subprocess.PIPE)
+    proc, web, grpc, url = tool.serve_viewer_on_loopback(rrd, stderr=subprocess.PIPE)
     shot = artifacts_dir / "browser_hang_still.png"
     try:
         bound = _wait_listening([web, grpc], proc)
