@@ -4,6 +4,7 @@ instead of leaving a process that ignores Ctrl-C. A short deadline is set in the
 test waits one second for it, not ten; the subprocess timeout is only a hang guard."""
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import textwrap
@@ -80,3 +81,28 @@ def test_a_deadline_left_behind_does_not_outlive_the_teardown(ros_env):
     """)
     assert out.returncode == 0, out.stderr
     assert "still here" in out.stdout and "Timeout" not in out.stderr, out.stderr
+
+
+@pytest.mark.ros
+def test_a_ros_process_prints_every_threads_stack_on_a_fatal_signal(ros_env):
+    # What a hung process shows when it is aborted (the teleop tests abort one that does not exit).
+    code = textwrap.dedent(PRELUDE) + textwrap.dedent("""
+        def waiting_forever():
+            print("waiting", flush=True)
+            time.sleep(HANG)
+        with spin.RosProcess(["child"]) as ros:
+            ros.own(rclpy.create_node("aborted"))
+            waiting_forever()
+    """.replace("HANG", repr(HANG_GUARD_S * 2)))
+    proc = subprocess.Popen([sys.executable, "-c", code], env=ros_env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    try:
+        assert proc.stdout.readline().strip() == "waiting"
+        proc.send_signal(signal.SIGABRT)
+        _, err = proc.communicate(timeout=HANG_GUARD_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == -signal.SIGABRT, (proc.returncode, err)
+    assert "Fatal Python error: Aborted" in err and "in waiting_forever" in err, err

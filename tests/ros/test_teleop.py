@@ -234,7 +234,19 @@ class PtyTeleop:
         assert self.wait_output("teleop_keyboard ready"), f"teleop did not start:\n{self.output}"
 
     def wait_exit(self, timeout: float = 15.0) -> int:
-        return self.proc.wait(timeout=timeout)
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            # Still running: SIGABRT makes its faulthandler print where every thread is (RosProcess
+            # enables it), which the failure then shows.
+            self.proc.send_signal(signal.SIGABRT)
+            try:
+                self.proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                pass
+            time.sleep(0.2)  # (the reader drains the pty)
+            raise AssertionError(f"teleop did not exit within {timeout:g} s; its output, with the stacks "
+                                 f"SIGABRT dumped:\n{self.output}") from None
 
     def attrs_now(self):
         return termios.tcgetattr(self.slave)

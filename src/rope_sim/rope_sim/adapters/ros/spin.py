@@ -96,6 +96,11 @@ class RosProcess:
         # imports, and a signal during start-up waits for spin() instead of leaving a traceback.
         # Threads started from now on (DDS, rclpy) inherit the mask.
         self._old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, self.signals)
+        if not faulthandler.is_enabled():  # a fatal signal (SIGSEGV, SIGABRT) prints every thread's stack
+            try:
+                faulthandler.enable()
+            except (AttributeError, OSError, RuntimeError, ValueError):  # stderr without a file descriptor
+                pass
 
     # --- lifetime -------------------------------------------------------------------------------
     def __enter__(self) -> "RosProcess":
