@@ -76,6 +76,17 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "browser: drives Debian's /usr/bin/chromium headless")
 
 
+@pytest.fixture(autouse=True)
+def _no_sim_outlives_its_test():
+    """A sim a test started and left running ends with the test. (Set up after the wider-scoped
+    fixtures and torn down after the test's own: a module's shared sim, started before, stays.)"""
+    import ros_probe
+
+    since = len(ros_probe.STARTED)
+    yield
+    ros_probe.end_left_running(since)
+
+
 @pytest.fixture
 def ros_domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
     """A ROS_DOMAIN_ID of this test's own, also set in os.environ for the test's duration."""

@@ -38,11 +38,28 @@ def sim_env(domain: int) -> dict:
     return env
 
 
+STARTED: list[subprocess.Popen] = []  # every sim start_sim made (conftest ends those a test leaves running)
+
+
 def start_sim(domain: int, log_path: Path, *ros_args: str) -> subprocess.Popen:
     """``python -m rope_sim.sim --ros-args ...`` with stdout and stderr into ``log_path``."""
     cmd = [sys.executable, "-m", "rope_sim.sim"] + (["--ros-args", *ros_args] if ros_args else [])
     with open(log_path, "wb") as log:
-        return subprocess.Popen(cmd, env=sim_env(domain), stdout=log, stderr=subprocess.STDOUT, cwd=str(REPO))
+        proc = subprocess.Popen(cmd, env=sim_env(domain), stdout=log, stderr=subprocess.STDOUT, cwd=str(REPO))
+    STARTED.append(proc)
+    return proc
+
+
+def end_left_running(since: int) -> list[int]:
+    """Kill the sims started since ``STARTED[since]`` that still run (a test that failed before its
+    ``stop``) and return their pids: left running, one burns a core and answers a later test that
+    draws the same domain id."""
+    left = [p for p in STARTED[since:] if p.poll() is None]
+    for proc in left:
+        proc.kill()
+        proc.wait()
+    del STARTED[since:]
+    return [p.pid for p in left]
 
 
 def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 15.0):
