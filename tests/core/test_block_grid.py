@@ -79,4 +79,4 @@ def test_a_small_level_scans_and_a_huge_one_gets_larger_cells():
     wide = np.array([[0.0, 1e5], [0.0, 0.0], [1.0, 1e5 + 1.0], [1.0, 1.0]])  # 100 km apart
     g = BlockGrid(wide)
     assert g.nx * g.ny <= contact.GRID_MAX_CELLS and g.cell > contact.GRID_CELL
-    assert g.near(wide, 1e5 - 0.5, 0.2, 1e5 + 0.5, 0.8).tolist() == [1]
+    assert g.near(1e5 - 0.5, 0.2, 1e5 + 0.5, 0.8).tolist() == [1]

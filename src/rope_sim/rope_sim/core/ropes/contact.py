@@ -39,7 +39,7 @@ class BlockSet:
 
     def near(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray:
         """Indices of the blocks overlapping a box (the rope's bounds), in ascending order."""
-        found = None if self._grid is None else self._grid.near(self.rows, lo_x, lo_y, hi_x, hi_y)
+        found = None if self._grid is None else self._grid.near(lo_x, lo_y, hi_x, hi_y)
         if found is None:
             return np.flatnonzero((self.x0 < hi_x) & (self.x1 > lo_x) & (self.y0 < hi_y) & (self.y1 > lo_y))
         return found
@@ -99,6 +99,7 @@ class BlockGrid:
     """
 
     def __init__(self, rows: np.ndarray, cell: float = GRID_CELL):
+        self.rows = rows
         x0, y0, x1, y1 = rows
         self.ox, self.oy = float(x0.min()), float(y0.min())
         span = max(float(x1.max()) - self.ox, float(y1.max()) - self.oy, cell)
@@ -132,15 +133,15 @@ class BlockGrid:
         except OverflowError:  # (a difference past the largest float)
             return None
 
-    def near(self, rows: np.ndarray, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray | None:
-        """BlockSet.near for the blocks ``rows`` this grid was made of, or None (``cells``)."""
+    def near(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray | None:
+        """BlockSet.near for the blocks this grid was made of, or None (``cells``)."""
         span = self.cells(lo_x, lo_y, hi_x, hi_y)
         if span is None:
             return None
         if span[0] > span[1] or span[2] > span[3]:
             return np.zeros(0, dtype=np.intp)
         self._stamp += 1
-        return grid_near(rows, self.blocks, self.start, self.nx, *span, lo_x, lo_y, hi_x, hi_y, self._seen,
+        return grid_near(self.rows, self.blocks, self.start, self.nx, *span, lo_x, lo_y, hi_x, hi_y, self._seen,
                          self._stamp, self._out)
 
 
@@ -166,7 +167,7 @@ def warm_up() -> None:
     """Compile, or load from numba's cache, grid_near with the argument types of BlockSet.near's
     calls (only a level of GRID_MIN_BLOCKS blocks or more calls it)."""
     rows = np.array([[0.0, 2.0], [0.0, 0.0], [1.0, 3.0], [1.0, 1.0]])
-    BlockGrid(rows).near(rows, 0.5, 0.5, 2.5, 0.5)
+    BlockGrid(rows).near(0.5, 0.5, 2.5, 0.5)
 
 
 @kernel
