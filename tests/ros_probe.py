@@ -116,6 +116,12 @@ class Probe:
             self._subs[key] = self.node.create_subscription(msg_type, topic, store.append, qos)
         return store
 
+    def unlisten(self, key: str) -> None:
+        """Drop the subscription ``listen`` made under ``key`` (its list keeps what it got)."""
+        sub = self._subs.pop(key, None)
+        if sub is not None:
+            self.node.destroy_subscription(sub)
+
     def publisher(self, topic: str, msg_type, qos=10):
         if topic not in self._pubs:
             self._pubs[topic] = self.node.create_publisher(msg_type, topic, qos)

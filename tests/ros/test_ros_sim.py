@@ -791,13 +791,19 @@ def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_doma
         # on a loaded machine can miss some: DDS drops what its buffers cannot hold, and the sim
         # never waits for a reader. That every step is handed to DDS is tested in-process below.)
         assert np.median(steps) == pytest.approx(1.0), np.unique(np.round(steps), return_counts=True)
-        # Input and services are still served between slices.
-        odom = probe.listen("/avatar/odom", Odometry, deep, key="deep_odom")
+        # Input and services are still served between slices. The reliable readers go first: a
+        # Python reader that cannot keep up with thousands of steps a second makes DDS drop samples
+        # in transport, this probe's service responses among them (docs/ros.md, "Unpaced").
+        probe.unlisten("deep_clock")
+        probe.unlisten("/clock")
         assert probe.trigger("/world/reset").success
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        odom = probe.listen("/avatar/odom", Odometry, latest, key="latest_odom")
         right = Twist()
         right.linear.x = 1.0
         assert probe.wait_for(lambda: (probe.publish("/cmd_vel", right),
                                        bool(odom) and odom[-1].pose.pose.position.x > SPAWN[0] + 1.0)[1])
+        probe.unlisten("latest_odom")
         (res,) = probe.set("world", sim__unpaced=False)
         assert res.successful
         (res,) = probe.set("world", sim__unpaced=3)
