@@ -7,6 +7,7 @@ spun only inside its waits, on a SingleThreadedExecutor.
 """
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import subprocess
@@ -38,6 +39,7 @@ def sim_env(domain: int) -> dict:
     return env
 
 
+_PROBE_IDS = itertools.count()
 STARTED: list[subprocess.Popen] = []  # every sim start_sim made (conftest ends those a test leaves running)
 
 
@@ -99,7 +101,8 @@ class Probe:
         self.rclpy = rclpy
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"{name}_{os.getpid()}", context=self.ctx)
+        # (a name of its own: two probes of one process under one name share rosout's publisher)
+        self.node = rclpy.create_node(f"{name}_{os.getpid()}_{next(_PROBE_IDS)}", context=self.ctx)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.msgs = defaultdict(list)
