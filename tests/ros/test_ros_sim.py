@@ -792,8 +792,8 @@ def test_unpaced_sim_runs_ahead_of_the_wall_clock_publishing_every_step(ros_doma
         # never waits for a reader. That every step is handed to DDS is tested in-process below.)
         assert np.median(steps) == pytest.approx(1.0), np.unique(np.round(steps), return_counts=True)
         # Input and services are still served between slices. The reliable readers go first: a
-        # Python reader that cannot keep up with thousands of steps a second makes DDS drop samples
-        # in transport, this probe's service responses among them (docs/ros.md, "Unpaced").
+        # Python reader that cannot keep up with thousands of steps a second gets its own service
+        # responses late or not at all (docs/ros.md, "Unpaced").
         probe.unlisten("deep_clock")
         probe.unlisten("/clock")
         assert probe.trigger("/world/reset").success
