@@ -21,6 +21,8 @@ from rope_sim import scenes
 from rope_sim.core import jit
 from rope_sim.core.ropes import chain_kernels as ck
 from rope_sim.core.ropes import contact
+from rope_sim.core.ropes import elastic_kernels as ek
+from rope_sim.core.ropes import straight
 from rope_sim.core.ropes import warm_up
 from rope_sim.core.ropes.base import RopeOptions
 from rope_sim.core.ropes import linalg_kernels as lk
@@ -58,9 +60,13 @@ def recorded():
         for world, frames in ((scenes.pendulum("spring"), 90), (scenes.hanging("rigid"), 90),
                               (scenes.peg_pendulum("straight"), 240), (scenes.peg_pendulum("spring"), 150),
                               (fine, 90)):
-            if world.rope.kind == "straight":  # the straight rope through the kernels too
-                world.rope.ctx.options = RopeOptions(pinned_fast_path=False)
+            if world.rope.kind == "straight":  # the straight rope through the projection's kernels too
+                world.rope.ctx.options = RopeOptions(pinned_fast_path=False, free_flight=False)
             world.step(max(1, int(frames_scale * frames)))
+        # and its free flight through the Python steps, which call the integrator from Python
+        flight = scenes.peg_pendulum("straight")
+        flight.rope.ctx.options = RopeOptions(common_kernel=False)
+        flight.step(max(1, int(frames_scale * 240)))
 
     # Every kernel these scenes call is compiled before the recorders replace the module globals
     # that kernels call (numba binds a callee when it compiles its caller; a recorder is plain
@@ -71,7 +77,7 @@ def recorded():
     scenes_run(0.1)
     mp = pytest.MonkeyPatch()
     calls = {name: [] for name in ("gauss_newton", "closest", "project", "damp", "restore_swing", "push_out",
-                                   "mirrored_substep", "chain_substep", "contact_rounds")}
+                                   "mirrored_substep", "chain_substep", "contact_rounds", "integrate_pinned")}
     # The chain rope's substep runs as one kernel calling the others; its own source run as Python
     # calls them through their modules, so the recorders below see their inputs too.
     mp.setattr(stk, "mirrored_substep", jit.python_version(stk.mirrored_substep))
@@ -83,6 +89,7 @@ def recorded():
         _record(mp, module, name, calls[name])
     _record(mp, sk, "closest", calls["closest"], every=1)  # (after a wrap: rare)
     _record(mp, contact, "push_out_kernel", calls["push_out"])
+    _record(mp, straight, "integrate_pinned", calls["integrate_pinned"], every=7)
     try:
         scenes_run()
     finally:
@@ -112,12 +119,12 @@ def _same(a, b, scale=1.0):
 
 
 @pytest.mark.parametrize("name", ["gauss_newton", "closest", "project", "damp", "restore_swing", "push_out",
-                                  "mirrored_substep", "chain_substep", "contact_rounds"])
+                                  "mirrored_substep", "chain_substep", "contact_rounds", "integrate_pinned"])
 def test_each_kernel_matches_its_python_source_on_recorded_inputs(recorded, name):
     k = {"gauss_newton": ck.gauss_newton, "closest": sk.closest, "project": sk.project, "damp": mk.damp,
          "restore_swing": mk.restore_swing, "push_out": contact.push_out_kernel,
          "mirrored_substep": stk.mirrored_substep, "chain_substep": stk.chain_substep,
-         "contact_rounds": stk.contact_rounds}[name]
+         "contact_rounds": stk.contact_rounds, "integrate_pinned": ek.integrate_pinned}[name]
     for args in recorded[name]:
         a1, a2 = [_copy(x) for x in args], [_copy(x) for x in args]
         got = k(*a1)

@@ -13,7 +13,7 @@ import pytest
 from rope_sim import scenes
 from rope_sim.core import corners, jit
 from rope_sim.core.corners import CornerIndex
-from rope_sim.core.ropes import chain_solver, grip, projection, straight, straight_kernels, wrap
+from rope_sim.core.ropes import chain_solver, elastic_kernels, grip, projection, straight, straight_kernels, wrap
 from rope_sim.core.world import World
 
 TOL_M = 1e-9  # m
@@ -96,6 +96,12 @@ def test_the_rope_moves_the_same_with_the_kernels_and_in_plain_python(scene, mon
             monkeypatch.setattr(straight_kernels, "project_pinned",
                                 counted(jit.python_version(projection.project_pinned)))
             monkeypatch.setattr(straight_kernels, "first_by_angle", counted(jit.python_version(wrap.first_by_angle)))
+            # the free flight's kernels (elastic_kernels.py), wherever they are called from
+            monkeypatch.setattr(elastic_kernels, "_pull", jit.python_version(elastic_kernels._pull))
+            for module in (straight, straight_kernels):
+                monkeypatch.setattr(module, "micro_steps", counted(jit.python_version(elastic_kernels.micro_steps)))
+                monkeypatch.setattr(module, "integrate_pinned",
+                                    counted(jit.python_version(elastic_kernels.integrate_pinned)))
         if scene == "peg swing":
             world, inputs = scenes.peg_pendulum("straight", params={"rope.damping": 5.0}), [(0, 0)] * 400
         else:

@@ -376,7 +376,8 @@ def _trajectory(fast: bool, make, inputs) -> np.ndarray:
     from rope_sim.core.ropes.base import RopeOptions
 
     world = make()
-    world.rope.ctx.options = RopeOptions(pinned_fast_path=fast)
+    # (projected every substep: the integrated ones run one kernel on either path)
+    world.rope.ctx.options = RopeOptions(pinned_fast_path=fast, free_flight=False)
     out = []
     for f in range(len(inputs)):
         world.set_input(*inputs[f])

@@ -90,6 +90,8 @@ class RopeOptions:
     pinned_fast_path: bool = True
     # straight: a substep that wraps and unwraps nothing as one kernel (False: the Python steps)
     common_kernel: bool = True
+    # straight: a taut rope in the air integrated (elastic_kernels.py; False: projected every substep)
+    free_flight: bool = True
 
 
 @dataclass

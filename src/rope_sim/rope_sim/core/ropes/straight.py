@@ -70,10 +70,12 @@ from .avatar_contact import AvatarPushOut
 from .base import Anchor, Rope, RopeContext
 from .body_io import get_mass, get_position, get_velocity, set_position, set_velocity
 from .coupling import inverse_moment, is_dynamic
+from .elastic_kernels import NO_EVENT, integrate_pinned, micro_steps
 from .projection import (SHAKE_MIN_COS, damp_general, project_general, project_grounded,
                          project_pinned, rigids)
 from .straight_kernels import common_substep
-from .wrap import MAX_BOX_WRAPS, MAX_WRAPS, CornerFinder, Pivot, box_pivot, sweep_rest, unwound_length
+from .wrap import (MAX_BOX_WRAPS, MAX_WRAPS, UNWRAP_SIN, CornerFinder, Pivot, box_pivot, sweep_rest,
+                   unwound_length)
 
 MIN_LAST = 0.01  # m: shortest rest length of the moving segment (reel-in clamps here)
 
@@ -113,6 +115,7 @@ class StraightRope(Rope):
         av = ctx.avatar.position
         self._a0 = complex(av.x, av.y)  # the avatar at the end of the last substep (x + iy: see post_substep)
         self._v_start = None
+        self._v0: complex | None = None  # _v_start as x + iy during post_substep: the free flight's start
         self._start: complex | None = None  # avatar at the start of the substep, for SHAKE
         self._corners = CornerFinder(ctx.space, ctx.corners)
         self.anchor_force = 0.0
@@ -262,6 +265,7 @@ class StraightRope(Rope):
             ax += h * (vel.x - v0.x)
             ay += h * (vel.y - v0.y)
             self._v_start = None
+            self._v0 = complex(v0.x, v0.y)
         v1 = complex(vel.x, vel.y)
         done = self._common_substep(h, ax, ay, v1)
         if done is None:
@@ -290,12 +294,16 @@ class StraightRope(Rope):
         stretch = math.hypot(ax - qx, ay - qy) - rest - self._reel_pending
         self.tension = self.anchor_force = float(self._stiffness * (0.0 if stretch < 0.0 else stretch)
                                                  / (1e-9 if rest < 1e-9 else rest))
+        self._v0 = None
 
     def _substep_steps(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
         """Sweep, unwrap, wrap moving boxes, reel and project, the avatar predicted at (ax, ay)
         with velocity ``v1``."""
         if self._moving:
             self._follow_bodies(h)
+        elif self._flies(h):
+            self._fly(h, ax, ay, v1, lam)
+            return
         pivots = self.pivots
         last_before = pivots[-1] if pivots else None
         a0 = self._a0
@@ -314,6 +322,95 @@ class StraightRope(Rope):
             self._project_static(h, complex(qx, qy), complex(ax, ay), lam, True, v1)
         else:
             self._project(h, ax, ay, lam, damp=True)
+
+    def _flies(self, h: float) -> bool:
+        """Whether this substep is integrated (elastic_kernels.py): static fixed points, in the
+        air, nothing to reel, the avatar's start velocity known, and a segment whose vibration
+        elastic_kernels.micro_steps can follow."""
+        if self._v0 is None or not self.ctx.options.free_flight or self._reel_steps > 0 or self.ctx.grip() * h * h > 0.0:
+            return False
+        return direct(micro_steps)(1.0 / get_mass(self._handle), self._last_rest, self._stiffness, self._damping,
+                                   h) > 0
+
+    def _fly(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
+        """The substep integrated from its start, the avatar predicted at (ax, ay) with velocity
+        ``v1``. A corner the chord of the rest of the substep sweeps, or an unwrap at its end, is
+        an event of the integration: the rope wraps or unwraps at the first micro-step past it
+        and goes on from there (elastic_kernels.py). Without one this is common_substep's free
+        flight, call for call."""
+        handle = self._handle
+        w1 = 1.0 / get_mass(handle)
+        stiffness, damping = self._stiffness, self._damping
+        v0 = self._v0
+        f = (v1 - v0) / h
+        x, v = complex(ax, ay) - h * v1, v0  # the start
+        sx, sy = self._a0.real, self._a0.imag  # the chord swept: from a substep ago to the prediction
+        n = left = direct(micro_steps)(w1, self._last_rest, stiffness, damping, h)
+        d = h / n
+        total = 0
+        lam[0] = 0.0
+        first, pivots = self._corners.first, self.pivots
+        last_before = pivots[-1] if pivots else None
+        self._start = self._a0
+        for _ in range(2 * MAX_WRAPS):
+            anchor = pivots[-1].anchor if pivots else self.anchor
+            qx, qy = anchor.xy()
+            q = complex(qx, qy)
+            hit = first(qx, qy, sx, sy, ax, ay, pivots[-1].corner if pivots else -1)
+            event, unwrap = NO_EVENT, None
+            if hit is not None:
+                idx, c, sign = hit
+                event = np.array((c[0] - qx, c[1] - qy, -float(sign), 0.0))
+            elif pivots:
+                px, py = pivots[-2].anchor.xy() if len(pivots) > 1 else self.anchor.xy()
+                unwrap = unwound_length(px, py, qx, qy, ax, ay, pivots[-1].sign)
+                if unwrap is not None:
+                    event = np.array((qx - px, qy - py, float(pivots[-1].sign), UNWRAP_SIN * unwrap))
+            x, v, done, fired = direct(integrate_pinned)(q, x, v, f, w1, self._last_rest, stiffness, damping, d, left,
+                                                         event)
+            total += done
+            left -= done
+            if not fired:
+                break
+            if hit is not None:
+                self._add_pivot(self._corners.pivot_point(idx, np.array((qx, qy)), c, sign), idx, sign)
+            else:
+                self.pivots.pop()
+                self._last_rest += unwrap
+                self._fixed_changed()
+                self.unwraps += 1
+                self.ctx.emit("unwrap", point=[qx, qy])
+                self._sweep(qx, qy, x.real, x.imag)  # what straightening swept
+            if left == 0:
+                break
+            # the rest of the substep round the new last fixed point, in micro-steps of its own
+            rest_t = left * d
+            n = direct(micro_steps)(w1, self._last_rest, stiffness, damping, rest_t)
+            if n == 0:  # too stiff to follow now: project the rest
+                self._start = None
+                end_v = v + rest_t * f
+                end = x + rest_t * end_v
+                set_velocity(handle, (end_v.real, end_v.imag))
+                self._project(rest_t, end.real, end.imag, lam, damp=True)
+                p, u = get_position(handle), get_velocity(handle)
+                x, v = complex(p.x, p.y), complex(u.x, u.y)
+                break
+            left, d = n, rest_t / n
+            sx, sy = x.real, x.imag
+            end = x + rest_t * (v + rest_t * f)
+            ax, ay = end.real, end.imag
+        else:  # (events to the last: the rest of the substep without any)
+            qx, qy = pivots[-1].anchor.xy() if pivots else self.anchor.xy()
+            x, v, done, _ = direct(integrate_pinned)(complex(qx, qy), x, v, f, w1, self._last_rest, stiffness,
+                                                     damping, d, left, NO_EVENT)
+            total += done
+        if (pivots[-1] if pivots else None) is not last_before:
+            self._start = None  # (SHAKE in the contact rounds: the segment starts at a new pivot)
+        self.passes = total
+        set_position(handle, (x.real, x.imag))
+        set_velocity(handle, (v.real, v.imag))
+        if self._objects is not None:
+            self._wrap_boxes(x.real, x.imag)
 
     def _common_substep(self, h: float, ax: float, ay: float, v1: complex) -> tuple | None:
         """``_substep_steps`` as one kernel (straight_kernels.py) when the substep is a usual one:
@@ -334,9 +431,11 @@ class StraightRope(Rope):
         a0 = self._a0
         a0x, a0y = a0.real, a0.imag
         handle = self._handle
+        v0 = self._v0
         ok, swept, count, an, v, passes, lam0 = kernel(
             ax, ay, a0x, a0y, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy), v1,
-            1.0 / get_mass(handle), self._last_rest, h, fixed, kept, points, scratch)
+            1.0 / get_mass(handle), self._last_rest, h, fixed, kept, points, scratch,
+            0j if v0 is None else v0, v0 is not None and self.ctx.options.free_flight, NO_EVENT)
         if not ok:
             return None
         if swept and has_index:

@@ -1,12 +1,13 @@
 """The straight rope's usual substep in one compiled call: no wrap, no unwrap, in the air.
 
-Almost every substep of a straight rope sweeps past no corner, keeps its pivots and projects the
-moving segment from a static point. ``common_substep`` runs that case (StraightRope.post_substep's
-steps 2, 3 and 5 with the velocity update and damping) as one kernel, so the substep pays one
-call instead of a few dozen Python operations. It decides only what it decides exactly as the
-Python path does: the same tests in the same IEEE arithmetic, the lengths that Python's
-``math.hypot`` gives passed in (numba's hypot may differ from it in the last bit), the same
-sub-kernels (``wrap.first_by_angle``, ``projection.project_pinned``). Whenever the Python path
+Almost every substep of a straight rope sweeps past no corner, keeps its pivots and integrates
+(or projects) the moving segment from a static point. ``common_substep`` runs that case
+(StraightRope.post_substep's sweep, unwrap test and free flight or projection) as one kernel, so
+the substep pays one call instead of a few dozen Python operations. It decides only what it
+decides exactly as the Python path does: the same tests in the same IEEE arithmetic, the lengths
+that Python's ``math.hypot`` gives passed in (numba's hypot may differ from it in the last bit),
+the same sub-kernels (``wrap.first_by_angle``, ``elastic_kernels.integrate_pinned``,
+``projection.project_pinned``). Whenever the Python path
 would do more than that (a corner hit, an unwrap, a sweep whose box leaves the corner finder's
 kept box) it returns ``ok`` False, having changed nothing, and the rope runs the Python path.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import kernel
+from .elastic_kernels import NO_EVENT, integrate_pinned, micro_steps
 from .projection import project_pinned
 from .wrap import _SIN_TOL, UNWRAP_SIN, first_by_angle, triangle_box
 
@@ -28,17 +30,22 @@ FIXED_ITEMS = ("qx", "qy", "px", "py", "nu", "sign", "exclude", "has_pivot", "ha
 @kernel
 def common_substep(ax: float, ay: float, a0x: float, a0y: float, n0: float, n1: float, v1: complex, w1: float,
                    rest: float, h: float, fixed: np.ndarray, kept: np.ndarray, points: np.ndarray,
-                   scratch: np.ndarray) -> tuple[bool, bool, int, complex, complex, int, float]:
+                   scratch: np.ndarray, v0: complex, integrate: bool,
+                   no_event: np.ndarray) -> tuple[bool, bool, int, complex, complex, int, float]:
     """One usual substep of the moving segment from the static point q to the avatar predicted at a.
 
     a0: the avatar a substep ago; n0, n1: |a0 - q|, |a - q| by math.hypot; ``fixed`` holds the
     FIXED_ITEMS (flags and counts as floats). The sweep (q, a0, a) is CornerFinder.first's:
     ``near_*`` the finder's kept box, ``kept`` its corners (rows of ``points``) in the index's
     order, ``scratch`` room for them. The unwrap test is wrap.unwound_length's for the last pivot
-    at q after the point p (``nu`` = |q - p|, winding ``sign``). Then projection.project_pinned
-    from a0 (SHAKE) and the velocity ``v1`` updated and damped as StraightRope._project_static
-    does. Returns (ok, swept: the sweep counts as one, candidates handed to the wrap test, avatar
-    position, velocity, passes, multiplier).
+    at q after the point p (``nu`` = |q - p|, winding ``sign``). Then, as
+    StraightRope does: with ``integrate`` (the avatar's velocity ``v0`` at the start of the
+    substep is known) and where elastic_kernels.micro_steps allows, the substep integrated from
+    its start (a - h·v1, v0) under pymunk's acceleration (v1 - v0) / h (StraightRope._fly with
+    no event; ``no_event`` is elastic_kernels.NO_EVENT); else projection.project_pinned from a0
+    (SHAKE) and the velocity ``v1`` updated and damped (StraightRope._project_static).
+    Returns (ok, swept: the sweep counts as one, candidates handed to the wrap test, avatar
+    position, velocity, passes or micro-steps, multiplier).
     """
     qx, qy, px, py, nu, sign = fixed[0], fixed[1], fixed[2], fixed[3], fixed[4], fixed[5]
     exclude, has_pivot, has_index = int(fixed[6]), fixed[7] != 0.0, fixed[8] != 0.0
@@ -67,6 +74,12 @@ def common_substep(ax: float, ay: float, a0x: float, a0y: float, n0: float, n1: 
         if not (sign * (ux * d1y - uy * d1x) >= -UNWRAP_SIN * nu * n1):
             return False, swept, count, 0j, 0j, 0, 0.0  # it unwraps
     q, a = complex(qx, qy), complex(ax, ay)
+    if integrate:
+        n = micro_steps(w1, rest, stiffness, damping, h)
+        if n > 0:
+            an, v, _, _ = integrate_pinned(q, a - h * v1, v0, (v1 - v0) / h, w1, rest, stiffness, damping, h / n, n,
+                                           no_event)
+            return True, swept, count, an, v, n, 0.0
     alpha_t = rest / stiffness / (h * h)
     an, active, passes, lam = project_pinned(q, a, complex(a0x, a0y), w1, rest, alpha_t, 0.0, iterations,
                                              1e-7 * rest, shake_passes, shake_stall)
@@ -86,5 +99,7 @@ def warm_up() -> None:
     triangle_box(0.0, 0.0, 0.5, -0.5, 0.6, -0.5)
     pts = np.array(((0.6, -0.2), (5.0, 5.0)))
     fixed = np.array((0.0, 0.0, -1.0, 0.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1e8, 10.0, 10.0, 4.0, 0.5, -1.0, -1.0, 1.0, 1.0))
-    common_substep(0.6, -0.5, 0.5, -0.5, 0.7, 0.78, 0.1 + 0.2j, 0.2, 0.7, 1e-3, fixed, np.array((0, 1), dtype=np.int64),
-                   pts, np.zeros(2, dtype=np.int64))
+    for integrate in (True, False):
+        common_substep(0.6, -0.5, 0.5, -0.5, 0.7, 0.78, 0.1 + 0.2j, 0.2, 0.7, 1e-3, fixed,
+                       np.array((0, 1), dtype=np.int64), pts, np.zeros(2, dtype=np.int64), 0.1 + 0.19j, integrate,
+                       NO_EVENT)

@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .. import jit
-from . import body_mirror, chain_solver, contact, projection, straight_kernels, substep_kernels
+from . import body_mirror, chain_solver, contact, elastic_kernels, projection, straight_kernels, substep_kernels
 from .contact import BlockSet
 from .grip import holds
 
@@ -85,6 +85,7 @@ def _explicit_springs() -> None:
 
 def _straight() -> None:
     projection.warm_up()
+    elastic_kernels.warm_up()
     straight_kernels.warm_up()
     contact.warm_up()  # (the avatar's block look-up on a large level)
 

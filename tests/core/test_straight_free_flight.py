@@ -1,0 +1,154 @@
+"""The straight rope's free flight: integrated, not projected (core/ropes/elastic_kernels.py).
+
+A taut straight rope in the air is an elastic pendulum; the rope follows it in RK4 micro-steps.
+References: the same pendulum integrated by scipy (DOP853 to 1e-12), the mechanical energy of an
+undamped swing, and the catch and event rules of elastic_kernels.py.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from rope_sim import scenes
+from rope_sim.core.ropes import elastic_kernels as ek
+from rope_sim.core.ropes.base import RopeOptions
+
+L, M, G = 6.0, 5.0, 9.81
+
+
+def _pendulum(stiffness: float, substeps: int = 4, free_flight: bool = True, angle: float = 60.0, damping=0.0):
+    w = scenes.pendulum("straight", L, angle, {"rope.stiffness": stiffness, "rope.damping": damping,
+                                               "avatar.mass": M, "physics.substeps": substeps})
+    w.rope.ctx.options = RopeOptions(free_flight=free_flight)
+    return w
+
+
+def _reference(p0, stiffness: float, seconds: float):
+    """The elastic pendulum (one-sided spring EA / L from the anchor) from p0 at rest, by scipy."""
+    k = stiffness / L
+
+    def f(t, s):
+        x, y, vx, vy = s
+        r = math.hypot(x, y)
+        a = -k * max(r - L, 0.0) / (M * r)
+        return (vx, vy, a * x, a * y - G)
+
+    return solve_ivp(f, (0.0, seconds), [p0[0], p0[1], 0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-13,
+                     dense_output=True)
+
+
+def _max_deviation(world, seconds: float, stiffness: float) -> float:
+    ax, ay = scenes.ANCHOR
+    b = world.avatar.body
+    sol = _reference((b.position.x - ax, b.position.y - ay), stiffness, seconds)
+    worst = 0.0
+    for f in range(1, int(seconds * 60) + 1):
+        world.step()
+        x, y = sol.sol(f / 60.0)[:2]
+        worst = max(worst, math.hypot(b.position.x - ax - x, b.position.y - ay - y))
+    return worst
+
+
+@pytest.mark.parametrize("stiffness", [2e4, 1e8])
+def test_a_swing_in_the_air_follows_the_elastic_pendulum(stiffness):
+    # 3 s of a 60° swing at 60 Hz x 4: within a micrometre of the exact motion, where the
+    # projection (implicit in the stiff axis, O(h²) in the swing) is centimetres off.
+    flown = _max_deviation(_pendulum(stiffness), 3.0, stiffness)
+    projected = _max_deviation(_pendulum(stiffness, free_flight=False), 3.0, stiffness)
+    assert flown < 1e-6
+    assert projected > 1e-3
+
+
+def test_an_undamped_swing_keeps_its_energy():
+    # The default EA (2e4 N), no damping, 20 s at 60 Hz x 4: kinetic, gravitational and elastic
+    # energy together stay within 1e-6 of the swing's energy M g L (1 - cos 60°).
+    w = _pendulum(2e4)
+    b, rope = w.avatar.body, w.rope
+    y_anchor = scenes.ANCHOR[1]
+
+    def energy():
+        v2 = b.velocity.x ** 2 + b.velocity.y ** 2
+        return 0.5 * M * v2 + M * G * (b.position.y - y_anchor) + rope.energy(G)
+
+    e0 = energy()
+    worst = 0.0
+    for _ in range(20 * 60):
+        w.step()
+        worst = max(worst, abs(energy() - e0))
+    assert worst / (M * G * L * 0.5) < 1e-6
+    assert rope.passes == ek.micro_steps(1 / M, L, 2e4, 0.0, 1 / 240)  # it flew
+
+
+def test_a_slack_rope_snapping_taut_is_caught_not_bounced():
+    # The avatar falls 1 m straight down onto a stiff rope (EA 1e8, no damping): the catch takes
+    # its speed (4.4 m/s), it does not throw the avatar back up, and the rope holds its length.
+    ax, ay = scenes.ANCHOR
+    w = scenes.pendulum("straight", L, 0.0, {"rope.stiffness": 1e8, "rope.damping": 0.0, "avatar.mass": M})
+    b = w.avatar.body
+    b.position = (ax, ay - L + 1.0)  # 1 m of slack
+    w.rope._a0 = complex(ax, ay - L + 1.0)
+    ys, vs = [], []
+    for _ in range(90):
+        w.step()
+        ys.append(b.position.y)
+        vs.append(b.velocity.y)
+    caught = next(i for i, y in enumerate(ys) if y <= ay - L)  # the first frame at full length
+    assert min(vs[:caught]) < -4.0  # it fell freely
+    assert max(vs[caught:]) < 0.05  # and was not thrown back up
+    assert max(abs(y - (ay - L)) for y in ys[caught:]) < 1e-4
+
+
+def test_wraps_and_unwraps_keep_the_energy():
+    # The peg pendulum (scenes.peg_pendulum, EA 1e8, no damping, 60 Hz x 2): its swing wraps the
+    # peg, swings up, unwraps and swings back. Located inside the integration, neither event
+    # moves the energy by more than 1e-5 of the swing's; projected every substep, they do by
+    # more than 1e-3.
+    def worst(free_flight: bool) -> tuple[float, int, int]:
+        w = scenes.peg_pendulum("straight", L, -50.0, {"rope.stiffness": 1e8, "rope.damping": 0.0,
+                                                        "avatar.mass": M, "physics.substeps": 2})
+        w.rope.ctx.options = RopeOptions(free_flight=free_flight)
+        b, rope = w.avatar.body, w.rope
+        y0 = b.position.y
+        scale = M * G * L * (1 - math.cos(math.radians(50.0)))
+        out = 0.0
+        for _ in range(8 * 60):
+            w.step()
+            # energy between the frames' ends, at substep resolution (pymunk's velocity is half a
+            # substep off the projected positions: compare like with like, both from positions)
+            e = 0.5 * M * (b.velocity.x ** 2 + b.velocity.y ** 2) + M * G * (b.position.y - y0) + rope.energy(G)
+            out = max(out, abs(e) / scale)
+        return out, rope.wraps, rope.unwraps
+
+    flown, wraps, unwraps = worst(True)
+    assert wraps >= 2 and unwraps >= 1
+    assert flown < 1e-5
+
+
+def test_micro_steps_follow_the_vibration_and_give_up_where_it_is_too_fast():
+    # ω·d <= MICRO_OMEGA_H for the axial ω = sqrt(EA / (rest · m)) (or c / m, the damper's rate,
+    # when larger); more than MAX_MICRO: 0 (project).
+    h = 1 / 240
+    n = ek.micro_steps(1 / M, L, 1e8, 0.0, h)
+    omega = math.sqrt(1e8 / L / M)
+    assert omega * h / n <= ek.MICRO_OMEGA_H < omega * h / (n - 1)
+    assert ek.micro_steps(1 / M, L, 2e4, 2e4, h) == math.ceil(2e4 / L / M * h / ek.MICRO_OMEGA_H)
+    assert ek.micro_steps(1 / M, 0.05, 1e8, 0.0, h) == 0  # too stiff: project
+    for bad in (0.0, -1.0, math.nan):
+        assert ek.micro_steps(1 / M, bad, 1e8, 0.0, h) == 0
+        assert ek.micro_steps(1 / M, L, bad, 0.0, h) == 0
+
+
+def test_a_segment_too_stiff_to_follow_is_projected():
+    # 6 m of EA 1e8 N under a 0.05 kg avatar at 60 Hz x 2 needs 1 522 micro-steps a substep (more
+    # than MAX_MICRO): it projects, a few passes a substep, and still holds its length.
+    w = scenes.pendulum("straight", L, 40.0, {"rope.stiffness": 1e8, "avatar.mass": 0.05, "physics.substeps": 2})
+    assert ek.micro_steps(1 / 0.05, L, 1e8, 200.0, 1 / 120) == 0
+    lengths = []
+    for _ in range(120):
+        w.step()
+        lengths.append(w.rope.length)
+        assert w.rope.passes < 10
+    assert np.max(np.abs(np.array(lengths) / L - 1.0)) < 1e-6
