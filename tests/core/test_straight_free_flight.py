@@ -104,27 +104,20 @@ def test_a_slack_rope_snapping_taut_is_caught_not_bounced():
 def test_wraps_and_unwraps_keep_the_energy():
     # The peg pendulum (scenes.peg_pendulum, EA 1e8, no damping, 60 Hz x 2): its swing wraps the
     # peg, swings up, unwraps and swings back. Located inside the integration, neither event
-    # moves the energy by more than 1e-5 of the swing's; projected every substep, they do by
-    # more than 1e-3.
-    def worst(free_flight: bool) -> tuple[float, int, int]:
-        w = scenes.peg_pendulum("straight", L, -50.0, {"rope.stiffness": 1e8, "rope.damping": 0.0,
-                                                        "avatar.mass": M, "physics.substeps": 2})
-        w.rope.ctx.options = RopeOptions(free_flight=free_flight)
-        b, rope = w.avatar.body, w.rope
-        y0 = b.position.y
-        scale = M * G * L * (1 - math.cos(math.radians(50.0)))
-        out = 0.0
-        for _ in range(8 * 60):
-            w.step()
-            # energy between the frames' ends, at substep resolution (pymunk's velocity is half a
-            # substep off the projected positions: compare like with like, both from positions)
-            e = 0.5 * M * (b.velocity.x ** 2 + b.velocity.y ** 2) + M * G * (b.position.y - y0) + rope.energy(G)
-            out = max(out, abs(e) / scale)
-        return out, rope.wraps, rope.unwraps
-
-    flown, wraps, unwraps = worst(True)
-    assert wraps >= 2 and unwraps >= 1
-    assert flown < 1e-5
+    # moves the energy by more than 1e-5 of the swing's (the frames' ends as the avatar holds
+    # them: the flight's positions and velocities are at the same time).
+    w = scenes.peg_pendulum("straight", L, -50.0, {"rope.stiffness": 1e8, "rope.damping": 0.0,
+                                                    "avatar.mass": M, "physics.substeps": 2})
+    b, rope = w.avatar.body, w.rope
+    y0 = b.position.y
+    scale = M * G * L * (1 - math.cos(math.radians(50.0)))
+    worst = 0.0
+    for _ in range(8 * 60):
+        w.step()
+        e = 0.5 * M * (b.velocity.x ** 2 + b.velocity.y ** 2) + M * G * (b.position.y - y0) + rope.energy(G)
+        worst = max(worst, abs(e) / scale)
+    assert rope.wraps >= 2 and rope.unwraps >= 1
+    assert worst < 1e-5
 
 
 def test_micro_steps_follow_the_vibration_and_give_up_where_it_is_too_fast():

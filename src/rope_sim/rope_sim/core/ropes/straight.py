@@ -327,7 +327,8 @@ class StraightRope(Rope):
         """Whether this substep is integrated (elastic_kernels.py): static fixed points, in the
         air, nothing to reel, the avatar's start velocity known, and a segment whose vibration
         elastic_kernels.micro_steps can follow."""
-        if self._v0 is None or not self.ctx.options.free_flight or self._reel_steps > 0 or self.ctx.grip() * h * h > 0.0:
+        if (self._v0 is None or not self.ctx.options.free_flight or self._reel_steps > 0
+                or self.ctx.grip() * h * h > 0.0):
             return False
         return direct(micro_steps)(1.0 / get_mass(self._handle), self._last_rest, self._stiffness, self._damping,
                                    h) > 0
