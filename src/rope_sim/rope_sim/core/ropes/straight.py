@@ -3,8 +3,11 @@
 The rope is the polyline anchor -> pivots... -> avatar centre. Every segment but the last is
 fixed (it lies between two points fixed to bodies); only the last one, from the last pivot to
 the avatar, moves and stretches. Its rest length is the total rest length minus the fixed
-segments' lengths, and it is projected exactly each substep by the chain solver (XPBD, one
-segment: compliance = rest / EA; EA = 1e8 N makes it practically inextensible).
+segments' lengths. In the air, from a static point, it is an elastic pendulum, integrated in
+micro-steps that follow its axial vibration, wraps and unwraps located inside the integration
+(``_fly``, elastic_kernels.py); otherwise (on the ground, reeling, moving fixed points, a segment
+too stiff to follow) it is projected exactly by the chain solver (XPBD, one segment: compliance =
+rest / EA). EA = 1e8 N makes it practically inextensible.
 
 Wrapping (after every ``space.step``). The moving segment swept the triangle (P, A0, A1): P the
 last pivot, A0 the avatar at the previous substep, A1 now. The corner index hands back the
@@ -24,9 +27,10 @@ pivot, avatar), is searched for corners like any sweep.
 
 Per substep, in order: predict the avatar with its new velocity (pymunk moves positions with
 the old one), sweep and wrap, unwrap, apply a share of any pending reel, project the elastic
-segment (one-sided: a slack rope does not push) with implicit axial damping, then push the
-avatar out of any block the projection pulled it into, re-projecting (contact wins) -- each
-move of the avatar is swept for corners like the first.
+segment (one-sided: a slack rope does not push) with implicit axial damping -- or, in the air,
+all of that as one integration from the substep's start, the sweep's and the unwrap's findings
+its events -- then push the avatar out of any block the rope pulled it into, re-projecting
+(contact wins); each move of the avatar is swept for corners like the first.
 
 Moving bodies (level objects, see core/objects.py). Pivots are Anchors (body + local point), so a
 pivot on a crate, platform or lever rides on it. Besides the level's static corners (the swept
@@ -297,8 +301,8 @@ class StraightRope(Rope):
         self._v0 = None
 
     def _substep_steps(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
-        """Sweep, unwrap, wrap moving boxes, reel and project, the avatar predicted at (ax, ay)
-        with velocity ``v1``."""
+        """Fly (``_fly``), or sweep, unwrap, wrap moving boxes, reel and project, the avatar
+        predicted at (ax, ay) with velocity ``v1``."""
         if self._moving:
             self._follow_bodies(h)
         elif self._flies(h):
