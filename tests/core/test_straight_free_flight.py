@@ -14,7 +14,9 @@ from scipy.integrate import solve_ivp
 
 from rope_sim import scenes
 from rope_sim.core.ropes import elastic_kernels as ek
+from rope_sim.core.level import Level
 from rope_sim.core.ropes.base import RopeOptions
+from rope_sim.core.world import World
 
 L, M, G = 6.0, 5.0, 9.81
 
@@ -145,3 +147,56 @@ def test_a_segment_too_stiff_to_follow_is_projected():
         lengths.append(w.rope.length)
         assert w.rope.passes < 10
     assert np.max(np.abs(np.array(lengths) / L - 1.0)) < 1e-6
+
+
+def test_a_rope_fired_at_an_avatar_flying_away_catches_it():
+    # Fired straight up while falling at 12 m/s (EA 1e8 and the default 2e4 N, default damping):
+    # the rope starts on its rest length with the avatar moving outwards, which is a catch. The
+    # avatar is not thrown back up at the speed it fell (it was, before the catch counted it).
+    for stiffness in (1e8, 2e4):
+        w = World(scenes.open_box(), {"rope.type": "straight", "rope.stiffness": stiffness}, (20.0, 21.0))
+        b = w.avatar.body
+        b.velocity = (3.0, -12.0)
+        w.set_input(0.0, 1.0)
+        res = w.fire()
+        assert res.ok, res.reason
+        w.set_input(0.0, 0.0)
+        ups = []
+        for _ in range(40):
+            w.step()
+            ups.append(b.velocity.y)
+        assert max(ups) < 1.0, (stiffness, max(ups))
+
+
+def test_a_live_stiffness_change_does_not_launch_the_avatar():
+    # Hanging at rest on the default rope (stretched 1.5 cm), the stiffness set to 1e8 N: the
+    # next substep is projected, so the old stretch is not released as elastic energy at the new
+    # EA (a flight of it would throw the 5 kg avatar up at some 27 m/s).
+    w = scenes.hanging("straight", L, {"avatar.mass": M})
+    w.step(240)
+    b = w.avatar.body
+    w.set_params({"rope.stiffness": 1e8})
+    top = 0.0
+    for _ in range(120):
+        w.step()
+        top = max(top, math.hypot(*b.velocity))
+    assert top < 3.0
+
+
+def test_an_avatar_pressed_against_a_wall_is_projected_and_holds_its_weight():
+    # The avatar hangs against a wall's face (the rope's line passes through it): with a block
+    # within its reach the substep is projected, so the tension is its weight, not the stretch of
+    # a flight the push-out then shortened.
+    lv = scenes.open_box()
+    g = lv.solid.copy()
+    g[20:50, 41] = True  # a wall x 20.5 .. 21, y 10 .. the ceiling
+    level = Level.from_grid(g, lv.tile_size, lv.spawn)
+    w = World(level, {"rope.type": "straight", "rope.stiffness": 1e8}, (20.15, 19.0))
+    assert w.attach((20.4, 25.0)).ok
+    w.step(300)
+    tensions = []
+    for _ in range(60):
+        w.step()
+        tensions.append(w.rope.tension)
+    weight = w.avatar.body.mass * G
+    assert np.max(np.abs(np.array(tensions) / weight - 1.0)) < 0.01

@@ -10,9 +10,10 @@ motion instead: classical Runge–Kutta in micro-steps short enough for the axia
 the substep under the constant acceleration pymunk gave it (gravity, and whatever else its step
 added). The swing's error then sits far below the substep's.
 
-A slack rope that snaps taut is caught inelastically, as a game's rope is (and as the projection
-catches it), instead of bouncing the body back off an undamped stiff spring: the micro-step that
-takes it taut ends on the rest length with the outward speed gone. A wrap or an unwrap is an
+A slack rope that snaps taut is caught inelastically, as a game's rope is, instead of bouncing
+the body back off an undamped stiff spring: the micro-step that takes it taut ends on the rest
+length with the outward speed gone. So is a rope that starts a micro-step on its rest length
+moving outwards (one just fired at a body flying away); one released there at rest swings. A wrap or an unwrap is an
 event of the integration (``integrate_pinned``'s ``event``): the substep stops at the first
 micro-step past it, and the rope goes on round its new pivot from there, so the rope's state
 is continuous across it.
@@ -33,7 +34,8 @@ from ..jit import kernel
 # swing of a 1e8 N rope (some 3 500 periods) drifts by about 0.02 rad.
 MICRO_OMEGA_H = 0.1
 MAX_MICRO = 256  # micro-steps a substep at most (about 20 µs); beyond, the rope projects
-TAUT_TOL = 1e-9  # a micro-step that starts this close to the rest length (relative) is not a catch
+TAUT_TOL = 1e-9  # a micro-step that starts this close below the rest length (relative) is not slack
+FREE_FALL_TOL = 1e-9  # relative: rounding, far below any contact's push or impulse
 
 
 @kernel
@@ -74,8 +76,8 @@ def integrate_pinned(q: complex, p: complex, v: complex, f: complex, w1: float, 
                      event: np.ndarray) -> tuple[complex, complex, int, bool]:
     """The body (inverse mass ``w1``) from position ``p`` and velocity ``v`` under the constant
     acceleration ``f`` and the pull of the segment from the static point ``q``, for ``n`` RK4
-    micro-steps of ``d``. A micro-step that takes a slack rope taut is a catch: it ends on the
-    rest length with the outward speed gone.
+    micro-steps of ``d``. A micro-step that takes a slack rope taut, or one on its rest length
+    moving outwards, is a catch: it ends on the rest length with the outward speed gone.
 
     ``event`` (ex, ey, sigma, beta): with sigma ≠ 0, stop after the first micro-step that ends
     with sigma·(e × (x − q)) + beta·|x − q| < 0 (the segment past a corner in the direction e,
@@ -91,7 +93,7 @@ def integrate_pinned(q: complex, p: complex, v: complex, f: complex, w1: float, 
     slack_below = rest * (1.0 - TAUT_TOL)
     r = math.sqrt((x - qx) ** 2 + (y - qy) ** 2)
     for i in range(n):
-        slack = r < slack_below
+        slack = r < slack_below or (r <= rest and vx * (x - qx) + vy * (y - qy) > 0.0)
         px1, py1 = _pull(x, y, vx, vy, qx, qy, rest, k, c, w1)
         ax1, ay1 = fx + px1, fy + py1
         x2, y2, vx2, vy2 = x + hd * vx, y + hd * vy, vx + hd * ax1, vy + hd * ay1
@@ -123,6 +125,29 @@ def integrate_pinned(q: complex, p: complex, v: complex, f: complex, w1: float, 
     return complex(x, y), complex(vx, vy), n, False
 
 
+@kernel
+def in_free_fall(a: complex, v1: complex, v0: complex, h: float, a0: complex, g: complex) -> bool:
+    """Whether pymunk's substep was free fall continuing the rope's last one: it started where the
+    rope left the avatar (the start ``a - h·v1`` of the avatar predicted at ``a`` with velocity
+    ``v1`` is ``a0``) and added nothing but gravity ``g`` to the velocity ``v0`` (to rounding).
+    Anything else is projected, not flown: a body moved in between (a teleport, a contact's
+    positional correction) would turn the jump into elastic energy, and a contact's impulse, solved
+    before the rope pulled, is no constant acceleration."""
+    p = a - h * v1
+    if not (abs(p.real - a0.real) + abs(p.imag - a0.imag) <= FREE_FALL_TOL * (1.0 + abs(a0.real) + abs(a0.imag))):
+        return False
+    f = (v1 - v0) / h - g
+    return abs(f.real) + abs(f.imag) <= FREE_FALL_TOL * (1.0 + abs(g.real) + abs(g.imag))
+
+
+@kernel
+def multiplier(q: complex, x: complex, rest: float, stiffness: float, h: float) -> float:
+    """The projection's multiplier that holds the flight's stretch (EA / rest · stretch · h²): the
+    warm start of a projection after the flight (the contact rounds), so that it keeps the tension."""
+    s = abs(x - q) - rest
+    return stiffness / rest * s * h * h if s > 0.0 else 0.0
+
+
 NO_EVENT = np.zeros(4)  # integrate_pinned's event argument: run every micro-step
 
 
@@ -130,3 +155,5 @@ def warm_up() -> None:
     """Compile, or load from numba's cache, the kernels with the argument types of the rope's calls."""
     n = micro_steps(0.2, 0.7, 2e4, 200.0, 1 / 240)
     integrate_pinned(0j, 0.6 - 0.5j, 0.1 + 0.2j, -9.81j, 0.2, 0.7, 2e4, 200.0, 1 / 240 / n, n, NO_EVENT)
+    in_free_fall(0.6 - 0.5j, 0.1 + 0.2j, 0.1 + 0.24j, 1 / 240, 0.6 - 0.5j, -9.81j)
+    multiplier(0j, 0.6 - 0.5j, 0.7, 2e4, 1 / 240)

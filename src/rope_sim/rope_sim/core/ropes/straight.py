@@ -74,7 +74,7 @@ from .avatar_contact import AvatarPushOut
 from .base import Anchor, Rope, RopeContext
 from .body_io import get_mass, get_position, get_velocity, set_position, set_velocity
 from .coupling import inverse_moment, is_dynamic
-from .elastic_kernels import NO_EVENT, integrate_pinned, micro_steps
+from .elastic_kernels import NO_EVENT, in_free_fall, integrate_pinned, micro_steps, multiplier
 from .projection import (SHAKE_MIN_COS, damp_general, project_general, project_grounded,
                          project_pinned, rigids)
 from .straight_kernels import common_substep
@@ -120,6 +120,8 @@ class StraightRope(Rope):
         self._a0 = complex(av.x, av.y)  # the avatar at the end of the last substep (x + iy: see post_substep)
         self._v_start = None
         self._v0: complex | None = None  # _v_start as x + iy during post_substep: the free flight's start
+        self._project_next = False  # the next substep is projected, not flown (a live stiffness change)
+        self._g = complex(*ctx.space.gravity)  # what free fall adds (World sets it before apply_params)
         self._start: complex | None = None  # avatar at the start of the substep, for SHAKE
         self._corners = CornerFinder(ctx.space, ctx.corners)
         self.anchor_force = 0.0
@@ -299,13 +301,14 @@ class StraightRope(Rope):
         self.tension = self.anchor_force = float(self._stiffness * (0.0 if stretch < 0.0 else stretch)
                                                  / (1e-9 if rest < 1e-9 else rest))
         self._v0 = None
+        self._project_next = False
 
     def _substep_steps(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
         """Fly (``_fly``), or sweep, unwrap, wrap moving boxes, reel and project, the avatar
         predicted at (ax, ay) with velocity ``v1``."""
         if self._moving:
             self._follow_bodies(h)
-        elif self._flies(h):
+        elif self._flies(h, ax, ay, v1):
             self._fly(h, ax, ay, v1, lam)
             return
         pivots = self.pivots
@@ -327,12 +330,17 @@ class StraightRope(Rope):
         else:
             self._project(h, ax, ay, lam, damp=True)
 
-    def _flies(self, h: float) -> bool:
-        """Whether this substep is integrated (elastic_kernels.py): static fixed points, in the
-        air, nothing to reel, the avatar's start velocity known, and a segment whose vibration
-        elastic_kernels.micro_steps can follow."""
-        if (self._v0 is None or not self.ctx.options.free_flight or self._reel_steps > 0
-                or self.ctx.grip() * h * h > 0.0):
+    def _flies(self, h: float, ax: float, ay: float, v1: complex) -> bool:
+        """Whether this substep is integrated (elastic_kernels.py): static fixed points, the feet
+        not holding, nothing to reel, no live stiffness change, the avatar's start velocity known,
+        no static block within its reach, pymunk's substep free fall from where the last one left
+        it (elastic_kernels.in_free_fall),
+        and a segment whose vibration elastic_kernels.micro_steps can follow. (common_substep
+        decides the same.)"""
+        v0 = self._v0
+        if (v0 is None or not self.ctx.options.free_flight or self._project_next or self._reel_steps > 0
+                or self.ctx.grip() * h * h > 0.0 or self._blocks.near(ax, ay)
+                or not direct(in_free_fall)(complex(ax, ay), v1, v0, h, self._a0, self._g)):
             return False
         return direct(micro_steps)(1.0 / get_mass(self._handle), self._last_rest, self._stiffness, self._damping,
                                    h) > 0
@@ -353,7 +361,7 @@ class StraightRope(Rope):
         n = left = direct(micro_steps)(w1, self._last_rest, stiffness, damping, h)
         d = h / n
         total = 0
-        lam[0] = 0.0
+        projected = False
         first, pivots = self._corners.first, self.pivots
         last_before = pivots[-1] if pivots else None
         self._start = self._a0
@@ -376,6 +384,8 @@ class StraightRope(Rope):
             total += done
             left -= done
             if not fired:
+                if hit is not None and pivots:  # (the corner was not reached: an unwrap may still be due)
+                    self._unwrap(x.real, x.imag)
                 break
             if hit is not None:
                 self._add_pivot(self._corners.pivot_point(idx, np.array((qx, qy)), c, sign), idx, sign)
@@ -391,14 +401,20 @@ class StraightRope(Rope):
             # the rest of the substep round the new last fixed point, in micro-steps of its own
             rest_t = left * d
             n = direct(micro_steps)(w1, self._last_rest, stiffness, damping, rest_t)
-            if n == 0:  # too stiff to follow now: project the rest
-                self._start = None
+            if n == 0:  # too stiff to follow now: the rest of the substep as the projected path does it
                 end_v = v + rest_t * f
                 end = x + rest_t * end_v
+                self._sweep(x.real, x.imag, end.real, end.imag)
+                if pivots:
+                    self._unwrap(end.real, end.imag)
+                if self._objects is not None:
+                    self._wrap_boxes(end.real, end.imag)
+                self._start = None
                 set_velocity(handle, (end_v.real, end_v.imag))
                 self._project(rest_t, end.real, end.imag, lam, damp=True)
                 p, u = get_position(handle), get_velocity(handle)
                 x, v = complex(p.x, p.y), complex(u.x, u.y)
+                projected = True
                 break
             left, d = n, rest_t / n
             sx, sy = x.real, x.imag
@@ -414,8 +430,17 @@ class StraightRope(Rope):
         self.passes = total
         set_position(handle, (x.real, x.imag))
         set_velocity(handle, (v.real, v.imag))
+        if projected:
+            return
+        before = len(pivots)
         if self._objects is not None:
             self._wrap_boxes(x.real, x.imag)
+        if len(pivots) != before:  # bent round a moving box: the bent rope projected, as the projected path does
+            self._start = None
+            self._project(h, x.real, x.imag, lam, damp=True)
+            return
+        qx, qy = pivots[-1].anchor.xy() if pivots else self.anchor.xy()
+        lam[0] = direct(multiplier)(complex(qx, qy), x, self._last_rest, stiffness, h)  # (the contact rounds' start)
 
     def _common_substep(self, h: float, ax: float, ay: float, v1: complex) -> tuple | None:
         """``_substep_steps`` as one kernel (straight_kernels.py) when the substep is a usual one:
@@ -437,10 +462,12 @@ class StraightRope(Rope):
         a0x, a0y = a0.real, a0.imag
         handle = self._handle
         v0 = self._v0
+        fly = (v0 is not None and self.ctx.options.free_flight and not self._project_next
+               and not self._blocks.near(ax, ay))
         ok, swept, count, an, v, passes, lam0 = kernel(
             ax, ay, a0x, a0y, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy), v1,
             1.0 / get_mass(handle), self._last_rest, h, fixed, kept, points, scratch,
-            0j if v0 is None else v0, v0 is not None and self.ctx.options.free_flight, NO_EVENT)
+            0j if v0 is None else v0, fly, self._g, NO_EVENT)
         if not ok:
             return None
         if swept and has_index:
@@ -633,7 +660,11 @@ class StraightRope(Rope):
         return max(float(length) - self._fixed_length(), MIN_LAST) - self._last_rest
 
     def apply_params(self, params: Mapping[str, Any]) -> None:
-        self._stiffness = float(params["rope.stiffness"])
+        stiffness = float(params["rope.stiffness"])
+        if stiffness != self._stiffness:  # a flight would release the old stretch at the new EA at once
+            self._project_next = True
+        self._stiffness = stiffness
+        self._g = complex(*self.ctx.space.gravity)
         self._damping = float(params["rope.damping"])
         self._iterations = int(params["physics.iterations"])
         self._fast = None

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import kernel
-from .elastic_kernels import NO_EVENT, integrate_pinned, micro_steps
+from .elastic_kernels import NO_EVENT, in_free_fall, integrate_pinned, micro_steps, multiplier
 from .projection import project_pinned
 from .wrap import _SIN_TOL, UNWRAP_SIN, first_by_angle, triangle_box
 
@@ -30,7 +30,7 @@ FIXED_ITEMS = ("qx", "qy", "px", "py", "nu", "sign", "exclude", "has_pivot", "ha
 @kernel
 def common_substep(ax: float, ay: float, a0x: float, a0y: float, n0: float, n1: float, v1: complex, w1: float,
                    rest: float, h: float, fixed: np.ndarray, kept: np.ndarray, points: np.ndarray,
-                   scratch: np.ndarray, v0: complex, integrate: bool,
+                   scratch: np.ndarray, v0: complex, integrate: bool, g: complex,
                    no_event: np.ndarray) -> tuple[bool, bool, int, complex, complex, int, float]:
     """One usual substep of the moving segment from the static point q to the avatar predicted at a.
 
@@ -40,7 +40,9 @@ def common_substep(ax: float, ay: float, a0x: float, a0y: float, n0: float, n1: 
     order, ``scratch`` room for them. The unwrap test is wrap.unwound_length's for the last pivot
     at q after the point p (``nu`` = |q - p|, winding ``sign``). Then, as
     StraightRope does: with ``integrate`` (the avatar's velocity ``v0`` at the start of the
-    substep is known) and where elastic_kernels.micro_steps allows, the substep integrated from
+    substep is known, nothing asks for a projection), where pymunk's substep was free fall under
+    gravity ``g`` (elastic_kernels.in_free_fall) and elastic_kernels.micro_steps allows, the substep
+    integrated from
     its start (a - h·v1, v0) under pymunk's acceleration (v1 - v0) / h (StraightRope._fly with
     no event; ``no_event`` is elastic_kernels.NO_EVENT); else projection.project_pinned from a0
     (SHAKE) and the velocity ``v1`` updated and damped (StraightRope._project_static).
@@ -74,12 +76,12 @@ def common_substep(ax: float, ay: float, a0x: float, a0y: float, n0: float, n1: 
         if not (sign * (ux * d1y - uy * d1x) >= -UNWRAP_SIN * nu * n1):
             return False, swept, count, 0j, 0j, 0, 0.0  # it unwraps
     q, a = complex(qx, qy), complex(ax, ay)
-    if integrate:
+    if integrate and in_free_fall(a, v1, v0, h, complex(a0x, a0y), g):
         n = micro_steps(w1, rest, stiffness, damping, h)
         if n > 0:
             an, v, _, _ = integrate_pinned(q, a - h * v1, v0, (v1 - v0) / h, w1, rest, stiffness, damping, h / n, n,
                                            no_event)
-            return True, swept, count, an, v, n, 0.0
+            return True, swept, count, an, v, n, multiplier(q, an, rest, stiffness, h)
     alpha_t = rest / stiffness / (h * h)
     an, active, passes, lam = project_pinned(q, a, complex(a0x, a0y), w1, rest, alpha_t, 0.0, iterations,
                                              1e-7 * rest, shake_passes, shake_stall)
@@ -102,4 +104,4 @@ def warm_up() -> None:
     for integrate in (True, False):
         common_substep(0.6, -0.5, 0.5, -0.5, 0.7, 0.78, 0.1 + 0.2j, 0.2, 0.7, 1e-3, fixed,
                        np.array((0, 1), dtype=np.int64), pts, np.zeros(2, dtype=np.int64), 0.1 + 0.19j, integrate,
-                       NO_EVENT)
+                       -9.81j, NO_EVENT)
