@@ -1,26 +1,27 @@
 """The straight rope's elastic segment in free flight, integrated rather than projected.
 
 In the air, from a static point, the straight rope and its avatar are an elastic pendulum: a point
-mass on a one-sided spring (k = EA / rest, axial damping c = rope.damping / rest) in a constant
-field. A compliant projection (XPBD) steps that system like implicit Euler: it damps the rope's
-axial vibration and, with it, part of the swing (about 1 % of the swing's energy a minute at 60 Hz),
-and its swing has the O(h²) period error of any second-order step. ``integrate_pinned`` follows the
+mass on a one-sided spring (k = EA / rest, axial damping c = rope.damping / rest) under gravity. A
+compliant projection (XPBD) steps that system like implicit Euler: it damps the rope's axial
+vibration and, with it, part of the swing (about 1 % of the swing's energy a minute at 60 Hz), and
+its swing has the O(h²) period error of any second-order step. ``integrate_pinned`` follows the
 motion instead: classical Runge–Kutta in micro-steps short enough for the axial vibration
 (ω·d ≤ MICRO_OMEGA_H, ω the larger of sqrt(k/m) and c/m), from the avatar's state at the start of
-the substep under the constant acceleration pymunk gave it (gravity, and whatever else its step
-added). The swing's error then sits far below the substep's.
+the substep, wherever pymunk's substep was free fall (``in_free_fall``). The swing's error then
+sits far below the substep's.
 
 A slack rope that snaps taut is caught inelastically, as a game's rope is, instead of bouncing
 the body back off an undamped stiff spring: the micro-step that takes it taut ends on the rest
 length with the outward speed gone. So is a rope that starts a micro-step on its rest length
-moving outwards (one just fired at a body flying away); one released there at rest swings. A wrap or an unwrap is an
-event of the integration (``integrate_pinned``'s ``event``): the substep stops at the first
-micro-step past it, and the rope goes on round its new pivot from there, so the rope's state
-is continuous across it.
+moving outwards (one just fired at a body flying away); one released there at rest swings. A
+wrap or an unwrap is an event of the integration (``integrate_pinned``'s ``event``): the substep
+stops at the first micro-step past it, and the rope goes on round its new pivot from there, so
+the rope's state is continuous across it.
 
 Where the vibration is too fast to follow at a bearable cost (more than MAX_MICRO micro-steps a
 substep: a short or very stiff segment), ``micro_steps`` says 0 and the rope projects, as it does
-every substep that is not in free flight (on the ground, while reeling, with moving fixed points).
+every substep that is not free fall (on the ground, against a wall, while reeling, with moving
+fixed points, right after a live stiffness change).
 """
 from __future__ import annotations
 
