@@ -222,13 +222,18 @@ class StraightRope(Rope):
             freed = unwound_length(px, py, qx, qy, ax, ay, pv.sign)
             if freed is None:
                 return
-            self.pivots.pop()
-            self._last_rest += freed
-            self._fixed_changed()
-            self.unwraps += 1
-            self.ctx.emit("unwrap", point=[qx, qy])
-            # Straightening swept the triangle (prev, q, a): wrap anything it passed over.
-            self._sweep(qx, qy, ax, ay)
+            self._drop_pivot(freed, qx, qy, ax, ay)
+
+    def _drop_pivot(self, freed: float, qx: float, qy: float, ax: float, ay: float) -> None:
+        """Unwrap the last pivot (at q), its fixed segment's ``freed`` length back to the moving one,
+        the avatar at a."""
+        self.pivots.pop()
+        self._last_rest += freed
+        self._fixed_changed()
+        self.unwraps += 1
+        self.ctx.emit("unwrap", point=[qx, qy])
+        # Straightening swept the triangle (prev, q, a): wrap anything it passed over.
+        self._sweep(qx, qy, ax, ay)
 
     def _wrap_boxes(self, ax: float, ay: float) -> None:
         """Bend the moving segment round any moving box it crosses (see the module docstring)."""
@@ -390,12 +395,7 @@ class StraightRope(Rope):
             if hit is not None:
                 self._add_pivot(self._corners.pivot_point(idx, np.array((qx, qy)), c, sign), idx, sign)
             else:
-                self.pivots.pop()
-                self._last_rest += unwrap
-                self._fixed_changed()
-                self.unwraps += 1
-                self.ctx.emit("unwrap", point=[qx, qy])
-                self._sweep(qx, qy, x.real, x.imag)  # what straightening swept
+                self._drop_pivot(unwrap, qx, qy, x.real, x.imag)
             if left == 0:
                 break
             # the rest of the substep round the new last fixed point, in micro-steps of its own
