@@ -122,6 +122,39 @@ def test_wraps_and_unwraps_keep_the_energy():
     assert worst < 1e-5
 
 
+def test_a_wrap_spreads_the_stretch_over_the_whole_rope():
+    # The rope slides freely round its pivots, so it stretches evenly along its whole length: the
+    # tension is EA times the whole rope's strain, and a wrap or an unwrap moves neither the
+    # tension nor the energy. The peg pendulum at the default EA (2e4 N), undamped, 60 Hz x 2.
+    # (When a wrap gave the moving segment alone the stretch, the tension read EA / its own rest
+    # length and the wraps added 9e-4 and 4.5e-3 of the swing's energy.)
+    ea = 2e4
+    w = scenes.peg_pendulum("straight", L, -50.0, {"rope.stiffness": ea, "rope.damping": 0.0,
+                                                    "avatar.mass": M, "physics.substeps": 2})
+    b, rope = w.avatar.body, w.rope
+    y0 = b.position.y
+    scale = M * G * L * (1 - math.cos(math.radians(50.0)))
+
+    def energy():
+        return (0.5 * M * (b.velocity.x ** 2 + b.velocity.y ** 2) + M * G * (b.position.y - y0)
+                + rope.energy(G)) / scale
+
+    events, e = (0, 0), energy()
+    jumps, strain_errors = [], []
+    for _ in range(8 * 60):
+        w.step()
+        e_now, now = energy(), (rope.wraps, rope.unwraps)
+        if now != events:
+            jumps.append(abs(e_now - e))
+        if rope.pivots and rope.tension > 1.0:
+            strain = rope.length / rope.rest_length - 1.0
+            strain_errors.append(abs(rope.tension / (ea * strain) - 1.0))
+        events, e = now, e_now
+    assert rope.wraps >= 2 and rope.unwraps >= 1
+    assert len(jumps) >= 3 and max(jumps) < 1e-5
+    assert len(strain_errors) > 60 and max(strain_errors) < 1e-6
+
+
 def test_micro_steps_follow_the_vibration_and_give_up_where_it_is_too_fast():
     # ω·d <= MICRO_OMEGA_H for the axial ω = sqrt(EA / (rest · m)) (or c / m, the damper's rate,
     # when larger); more than MAX_MICRO: 0 (project).

@@ -124,7 +124,9 @@ class CoreSim:
             rest = np.full(n_seg, np.nan)
             rest[-1] = rope.rest_length - float(np.sum(np.abs(np.diff(self.points()[:-1]))))
             masses = np.concatenate((np.zeros(n_seg - 1), [av]))
-            return masses, rest, float(self.world.params["rope.stiffness"])
+            # the stretch spreads over the whole rope (StraightRope._span): as the moving segment's EA
+            ea = float(self.world.params["rope.stiffness"]) * (rest[-1] / rope.rest_length)
+            return masses, rest, ea
         rest = np.asarray(rope.rest, dtype=float)
         masses = np.concatenate((np.full(len(rest) - 1, rope.node_mass), [av]))
         ea = float(self.world.params["rope.stiffness"]) if rope.kind == "spring" else math.inf

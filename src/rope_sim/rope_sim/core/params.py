@@ -124,7 +124,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               "Axial stiffness EA: a rope of rest length L under tension T stretches by T·L/EA.",
               node="rope", min=100.0, max=1.0e8),
     ParamSpec("rope.damping", _F, 200.0, "N·s",
-              "Axial damping of stretching: a segment of rest length l gets b = damping/l (N·s/m).",
+              "Axial damping: a force of damping × strain rate (a segment of rest length l: b = damping/l, N·s/m).",
               node="rope", min=0.0, max=1.0e6),
     ParamSpec("rope.reel_speed", _F, 2.0, "m/s", "Rate at which up/down change the rope's rest length.",
               node="rope", min=0.0, max=20.0),

@@ -1,7 +1,10 @@
 """The straight rope's elastic segment in free flight, integrated rather than projected.
 
 In the air, from a static point, the straight rope and its avatar are an elastic pendulum: a point
-mass on a one-sided spring (k = EA / rest, axial damping c = rope.damping / rest) under gravity. A
+mass on a one-sided spring (k = EA / span, axial damping c = rope.damping / span) under gravity,
+where the span is the whole rope's rest length: the rope slides freely round its pivots, so it
+stretches evenly along all of it (StraightRope._span; without pivots the span is the moving
+segment's own rest length). A
 compliant projection (XPBD) steps that system like implicit Euler: it damps the rope's axial
 vibration and, with it, part of the swing (about 1 % of the swing's energy a minute at 60 Hz), and
 its swing has the O(h²) period error of any second-order step. ``integrate_pinned`` follows the
@@ -40,12 +43,12 @@ FREE_FALL_TOL = 1e-9  # relative: rounding, far below any contact's push or impu
 
 
 @kernel
-def micro_steps(w1: float, rest: float, stiffness: float, damping: float, h: float) -> int:
-    """Micro-steps for a time ``h`` of the segment of ``rest`` (EA ``stiffness``, ``damping`` N·s)
-    pulling a body of inverse mass ``w1``; 0: too many, project instead."""
-    if not (rest > 0.0 and stiffness > 0.0 and w1 > 0.0 and h > 0.0):
+def micro_steps(w1: float, span: float, stiffness: float, damping: float, h: float) -> int:
+    """Micro-steps for a time ``h`` of a rope of rest length ``span`` (EA ``stiffness``, ``damping``
+    N·s) pulling a body of inverse mass ``w1``; 0: too many, project instead."""
+    if not (span > 0.0 and stiffness > 0.0 and w1 > 0.0 and h > 0.0):
         return 0
-    rate = max(math.sqrt(stiffness / rest * w1), damping / rest * w1)
+    rate = max(math.sqrt(stiffness / span * w1), damping / span * w1)
     n = math.ceil(h * rate / MICRO_OMEGA_H)
     if not (n <= MAX_MICRO):  # (NaN too)
         return 0
@@ -72,20 +75,21 @@ def _pull(x: float, y: float, vx: float, vy: float, qx: float, qy: float, rest: 
 
 
 @kernel
-def integrate_pinned(q: complex, p: complex, v: complex, f: complex, w1: float, rest: float,
+def integrate_pinned(q: complex, p: complex, v: complex, f: complex, w1: float, rest: float, span: float,
                      stiffness: float, damping: float, d: float, n: int,
                      event: np.ndarray) -> tuple[complex, complex, int, bool]:
     """The body (inverse mass ``w1``) from position ``p`` and velocity ``v`` under the constant
-    acceleration ``f`` and the pull of the segment from the static point ``q``, for ``n`` RK4
-    micro-steps of ``d``. A micro-step that takes a slack rope taut, or one on its rest length
-    moving outwards, is a catch: it ends on the rest length with the outward speed gone.
+    acceleration ``f`` and the pull of the segment of ``rest`` from the static point ``q`` (its
+    stretch spread over the rope's ``span``: k = EA / span), for ``n`` RK4 micro-steps of ``d``.
+    A micro-step that takes a slack rope taut, or one on its rest length moving outwards, is a
+    catch: it ends on the rest length with the outward speed gone.
 
     ``event`` (ex, ey, sigma, beta): with sigma ≠ 0, stop after the first micro-step that ends
     with sigma·(e × (x − q)) + beta·|x − q| < 0 (the segment past a corner in the direction e,
     or unwound past the line of e). Returns (position, velocity, micro-steps done, whether the
     event stopped it).
     """
-    k, c = stiffness / rest, damping / rest
+    k, c = stiffness / span, damping / span
     qx, qy = q.real, q.imag
     x, y, vx, vy = p.real, p.imag, v.real, v.imag
     fx, fy = f.real, f.imag
@@ -142,11 +146,11 @@ def in_free_fall(a: complex, v1: complex, v0: complex, h: float, a0: complex, g:
 
 
 @kernel
-def multiplier(q: complex, x: complex, rest: float, stiffness: float, h: float) -> float:
-    """The projection's multiplier that holds the flight's stretch (EA / rest · stretch · h²): the
+def multiplier(q: complex, x: complex, rest: float, span: float, stiffness: float, h: float) -> float:
+    """The projection's multiplier that holds the flight's stretch (EA / span · stretch · h²): the
     warm start of a projection after the flight (the contact rounds), so that it keeps the tension."""
     s = abs(x - q) - rest
-    return stiffness / rest * s * h * h if s > 0.0 else 0.0
+    return stiffness / span * s * h * h if s > 0.0 else 0.0
 
 
 NO_EVENT = np.zeros(4)  # integrate_pinned's event argument: run every micro-step
@@ -155,6 +159,6 @@ NO_EVENT = np.zeros(4)  # integrate_pinned's event argument: run every micro-ste
 def warm_up() -> None:
     """Compile, or load from numba's cache, the kernels with the argument types of the rope's calls."""
     n = micro_steps(0.2, 0.7, 2e4, 200.0, 1 / 240)
-    integrate_pinned(0j, 0.6 - 0.5j, 0.1 + 0.2j, -9.81j, 0.2, 0.7, 2e4, 200.0, 1 / 240 / n, n, NO_EVENT)
+    integrate_pinned(0j, 0.6 - 0.5j, 0.1 + 0.2j, -9.81j, 0.2, 0.7, 0.7, 2e4, 200.0, 1 / 240 / n, n, NO_EVENT)
     in_free_fall(0.6 - 0.5j, 0.1 + 0.2j, 0.1 + 0.24j, 1 / 240, 0.6 - 0.5j, -9.81j)
-    multiplier(0j, 0.6 - 0.5j, 0.7, 2e4, 1 / 240)
+    multiplier(0j, 0.6 - 0.5j, 0.7, 0.7, 2e4, 1 / 240)

@@ -3,11 +3,13 @@
 The rope is the polyline anchor -> pivots... -> avatar centre. Every segment but the last is
 fixed (it lies between two points fixed to bodies); only the last one, from the last pivot to
 the avatar, moves and stretches. Its rest length is the total rest length minus the fixed
-segments' lengths. In the air, from a static point, it is an elastic pendulum, integrated in
-micro-steps that follow its axial vibration, wraps and unwraps located inside the integration
-(``_fly``, elastic_kernels.py); otherwise (on the ground, reeling, moving fixed points, a segment
-too stiff to follow) it is projected exactly by the chain solver (XPBD, one segment: compliance =
-rest / EA). EA = 1e8 N makes it practically inextensible.
+segments' lengths. The rope slides freely round its pivots, so its stretch spreads evenly over
+the whole rope: the moving segment's stiffness is EA / (the whole rest length) (``_span``), and
+a wrap or an unwrap leaves the tension as it was. In the air, from a static point, it is an
+elastic pendulum, integrated in micro-steps that follow its axial vibration, wraps and unwraps
+located inside the integration (``_fly``, elastic_kernels.py); otherwise (on the ground, reeling,
+moving fixed points, a segment too stiff to follow) it is projected exactly by the chain solver
+(XPBD, one segment: compliance = span / EA). EA = 1e8 N makes it practically inextensible.
 
 Wrapping (after every ``space.step``). The moving segment swept the triangle (P, A0, A1): P the
 last pivot, A0 the avatar at the previous substep, A1 now. The corner index hands back the
@@ -301,10 +303,10 @@ class StraightRope(Rope):
         else:
             qx, qy = q
             self._a0 = an
-        rest = self._last_rest
-        stretch = math.hypot(ax - qx, ay - qy) - rest - self._reel_pending
+        span = self._span()
+        stretch = math.hypot(ax - qx, ay - qy) - self._last_rest - self._reel_pending
         self.tension = self.anchor_force = float(self._stiffness * (0.0 if stretch < 0.0 else stretch)
-                                                 / (1e-9 if rest < 1e-9 else rest))
+                                                 / (1e-9 if span < 1e-9 else span))
         self._v0 = None
         self._project_next = False
 
@@ -347,7 +349,7 @@ class StraightRope(Rope):
                 or self.ctx.grip() * h * h > 0.0 or self._blocks.near(ax, ay)
                 or not direct(in_free_fall)(complex(ax, ay), v1, v0, h, self._a0, self._g)):
             return False
-        return direct(micro_steps)(1.0 / get_mass(self._handle), self._last_rest, self._stiffness, self._damping,
+        return direct(micro_steps)(1.0 / get_mass(self._handle), self._span(), self._stiffness, self._damping,
                                    h) > 0
 
     def _fly(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
@@ -363,7 +365,7 @@ class StraightRope(Rope):
         f = (v1 - v0) / h
         x, v = complex(ax, ay) - h * v1, v0  # the start
         sx, sy = self._a0.real, self._a0.imag  # the chord swept: from a substep ago to the prediction
-        n = left = direct(micro_steps)(w1, self._last_rest, stiffness, damping, h)
+        n = left = direct(micro_steps)(w1, self._span(), stiffness, damping, h)
         d = h / n
         total = 0
         projected = False
@@ -384,8 +386,8 @@ class StraightRope(Rope):
                 unwrap = unwound_length(px, py, qx, qy, ax, ay, pivots[-1].sign)
                 if unwrap is not None:
                     event = np.array((qx - px, qy - py, float(pivots[-1].sign), UNWRAP_SIN * unwrap))
-            x, v, done, fired = direct(integrate_pinned)(q, x, v, f, w1, self._last_rest, stiffness, damping, d, left,
-                                                         event)
+            x, v, done, fired = direct(integrate_pinned)(q, x, v, f, w1, self._last_rest, self._span(), stiffness,
+                                                         damping, d, left, event)
             total += done
             left -= done
             if not fired:
@@ -400,7 +402,7 @@ class StraightRope(Rope):
                 break
             # the rest of the substep round the new last fixed point, in micro-steps of its own
             rest_t = left * d
-            n = direct(micro_steps)(w1, self._last_rest, stiffness, damping, rest_t)
+            n = direct(micro_steps)(w1, self._span(), stiffness, damping, rest_t)
             if n == 0:  # too stiff to follow now: the rest of the substep as the projected path does it
                 end_v = v + rest_t * f
                 end = x + rest_t * end_v
@@ -422,8 +424,8 @@ class StraightRope(Rope):
             ax, ay = end.real, end.imag
         else:  # (events to the last: the rest of the substep without any)
             qx, qy = pivots[-1].anchor.xy() if pivots else self.anchor.xy()
-            x, v, done, _ = direct(integrate_pinned)(complex(qx, qy), x, v, f, w1, self._last_rest, stiffness,
-                                                     damping, d, left, NO_EVENT)
+            x, v, done, _ = direct(integrate_pinned)(complex(qx, qy), x, v, f, w1, self._last_rest, self._span(),
+                                                     stiffness, damping, d, left, NO_EVENT)
             total += done
         if (pivots[-1] if pivots else None) is not last_before:
             self._start = None  # (SHAKE in the contact rounds: the segment starts at a new pivot)
@@ -440,7 +442,8 @@ class StraightRope(Rope):
             self._project(h, x.real, x.imag, lam, damp=True)
             return
         qx, qy = pivots[-1].anchor.xy() if pivots else self.anchor.xy()
-        lam[0] = direct(multiplier)(complex(qx, qy), x, self._last_rest, stiffness, h)  # (the contact rounds' start)
+        lam[0] = direct(multiplier)(complex(qx, qy), x, self._last_rest, self._span(), stiffness,
+                                    h)  # (the contact rounds' start)
 
     def _common_substep(self, h: float, ax: float, ay: float, v1: complex) -> tuple | None:
         """``_substep_steps`` as one kernel (straight_kernels.py) when the substep is a usual one:
@@ -466,7 +469,7 @@ class StraightRope(Rope):
                and not self._blocks.near(ax, ay))
         ok, swept, count, an, v, passes, lam0 = kernel(
             ax, ay, a0x, a0y, math.hypot(a0x - qx, a0y - qy), math.hypot(ax - qx, ay - qy), v1,
-            1.0 / get_mass(handle), self._last_rest, h, fixed, kept, points, scratch,
+            1.0 / get_mass(handle), self._last_rest, self._span(), h, fixed, kept, points, scratch,
             0j if v0 is None else v0, fly, self._g, NO_EVENT)
         if not ok:
             return None
@@ -559,8 +562,8 @@ class StraightRope(Rope):
         if v1 is None:
             vel = get_velocity(handle)
             v1 = complex(vel.x, vel.y)
-        rest = self._last_rest
-        alpha_t = rest / self._stiffness / (h * h)
+        rest, span = self._last_rest, self._span()
+        alpha_t = span / self._stiffness / (h * h)
         iterations = int(self.ctx.params()["physics.iterations"])
         tol = 1e-7 * rest
         grip_h2 = self.ctx.grip() * h * h
@@ -577,7 +580,7 @@ class StraightRope(Rope):
         if damp and self._damping > 0.0 and active:  # a slack rope neither pushes nor damps
             d = an - q
             n = d / max(abs(d), 1e-12)
-            b_h = h * self._damping / rest
+            b_h = h * self._damping / span
             mu = (v1 * n.conjugate()).real / (w1 + 1.0 / b_h)  # chain_solver.damp, one segment
             v1 -= w1 * n * mu
         set_position(handle, (an.real, an.imag))
@@ -592,8 +595,8 @@ class StraightRope(Rope):
         z = np.array((complex(q[0], q[1]), complex(a[0], a[1])))
         v = np.array((complex(va[0], va[1]), complex(av.velocity.x, av.velocity.y)))
         w = np.array((0.0, 1.0 / av.mass))
-        rest = np.array((self._last_rest,))
-        alpha_t = rest / self._stiffness / (h * h)
+        rest, span = np.array((self._last_rest,)), np.array((self._span(),))
+        alpha_t = span / self._stiffness / (h * h)
         iterations = int(self.ctx.params()["physics.iterations"])
         grounded = project_grounded(z, w, rest[0], alpha_t[0], lam, iterations, 1e-7 * rest[0],
                                     self.ctx.grip() * h * h)
@@ -606,7 +609,7 @@ class StraightRope(Rope):
                                                            unilateral=True, z_start=start, min_cos=SHAKE_MIN_COS)
         v = v + (zn - z) / h
         if damp and self._damping > 0.0 and active.all():  # a slack rope neither pushes nor damps
-            v = chain_solver.damp(v, zn, w, h * self._damping / rest)
+            v = chain_solver.damp(v, zn, w, h * self._damping / span)
         av.position = (float(zn[1].real), float(zn[1].imag))
         av.velocity = (float(v[1].real), float(v[1].imag))
 
@@ -622,9 +625,10 @@ class StraightRope(Rope):
         w_av = 1.0 / av.mass
         a0 = complex(a[0], a[1])
         rest_last = self._last_rest
-        alpha = rest_last / self._stiffness / (h * h)
+        total = self._fixed_ref + rest_last
+        alpha = total / self._stiffness / (h * h)  # (the stretch spreads over the whole rope: _span)
         iterations = int(self.ctx.params()["physics.iterations"])
-        res = project_general(fixed, rb, a0, w_av, self._fixed_ref + rest_last, alpha, lam, iterations,
+        res = project_general(fixed, rb, a0, w_av, total, alpha, lam, iterations,
                               1e-7 * rest_last, self.ctx.grip() * h * h)
         self.passes = res.passes
         # Positions and velocities follow the moves (Δv = Δx / h).
@@ -635,7 +639,7 @@ class StraightRope(Rope):
             # The stretch rate of the whole rope, including the points on kinematic bodies.
             vel = np.array([complex(*an.body.velocity_at_world_point((p.real, p.imag)))
                             for an, p in zip(anchors, res.z[:-1])])
-            v_av = damp_general(rb, res, vel, v_av, vb, wb, w_av, h * self._damping / rest_last)
+            v_av = damp_general(rb, res, vel, v_av, vb, wb, w_av, h * self._damping / total)
         av.position = (float(res.z_av.real), float(res.z_av.imag))
         av.velocity = (float(v_av.real), float(v_av.imag))
         for k, b in enumerate(bodies):
@@ -655,6 +659,15 @@ class StraightRope(Rope):
     def last_rest(self) -> float:
         """Rest length of the moving (elastic) segment, metres (including a reel in progress)."""
         return self._last_rest + self._reel_pending
+
+    def _span(self) -> float:
+        """The rest length the moving segment's stretch spreads over: the whole rope's. The rope
+        slides freely round its pivots, so it stretches evenly along all of it (a stiffness of
+        EA / span, not EA / its own rest length), and a wrap or an unwrap leaves its tension as it
+        was."""
+        if not self.pivots:
+            return self._last_rest
+        return self._fixed_length() + self._last_rest
 
     def _reel_amount(self, length: float) -> float:
         return max(float(length) - self._fixed_length(), MIN_LAST) - self._last_rest
@@ -698,7 +711,7 @@ class StraightRope(Rope):
         av, q = self.ctx.avatar.position, self._last_xy()
         d = math.hypot(av.x - q[0], av.y - q[1])
         stretch = max(d - self._last_rest, 0.0)
-        return 0.5 * self._stiffness / self._last_rest * stretch * stretch
+        return 0.5 * self._stiffness / self._span() * stretch * stretch
 
     @property
     def body_count(self) -> int:

@@ -29,12 +29,13 @@ FIXED_ITEMS = ("qx", "qy", "px", "py", "nu", "sign", "exclude", "has_pivot", "ha
 
 @kernel
 def common_substep(ax: float, ay: float, a0x: float, a0y: float, n0: float, n1: float, v1: complex, w1: float,
-                   rest: float, h: float, fixed: np.ndarray, kept: np.ndarray, points: np.ndarray,
+                   rest: float, span: float, h: float, fixed: np.ndarray, kept: np.ndarray, points: np.ndarray,
                    scratch: np.ndarray, v0: complex, integrate: bool, g: complex,
                    no_event: np.ndarray) -> tuple[bool, bool, int, complex, complex, int, float]:
     """One usual substep of the moving segment from the static point q to the avatar predicted at a.
 
-    a0: the avatar a substep ago; n0, n1: |a0 - q|, |a - q| by math.hypot; ``fixed`` holds the
+    a0: the avatar a substep ago; n0, n1: |a0 - q|, |a - q| by math.hypot; ``rest`` the moving
+    segment's rest length, ``span`` the whole rope's (its stretch spreads over it); ``fixed`` holds the
     FIXED_ITEMS (flags and counts as floats). The sweep (q, a0, a) is CornerFinder.first's:
     ``near_*`` the finder's kept box, ``kept`` its corners (rows of ``points``) in the index's
     order, ``scratch`` room for them. The unwrap test is wrap.unwound_length's for the last pivot
@@ -77,19 +78,19 @@ def common_substep(ax: float, ay: float, a0x: float, a0y: float, n0: float, n1: 
             return False, swept, count, 0j, 0j, 0, 0.0  # it unwraps
     q, a = complex(qx, qy), complex(ax, ay)
     if integrate and in_free_fall(a, v1, v0, h, complex(a0x, a0y), g):
-        n = micro_steps(w1, rest, stiffness, damping, h)
+        n = micro_steps(w1, span, stiffness, damping, h)
         if n > 0:
-            an, v, _, _ = integrate_pinned(q, a - h * v1, v0, (v1 - v0) / h, w1, rest, stiffness, damping, h / n, n,
-                                           no_event)
-            return True, swept, count, an, v, n, multiplier(q, an, rest, stiffness, h)
-    alpha_t = rest / stiffness / (h * h)
+            an, v, _, _ = integrate_pinned(q, a - h * v1, v0, (v1 - v0) / h, w1, rest, span, stiffness, damping,
+                                           h / n, n, no_event)
+            return True, swept, count, an, v, n, multiplier(q, an, rest, span, stiffness, h)
+    alpha_t = span / stiffness / (h * h)
     an, active, passes, lam = project_pinned(q, a, complex(a0x, a0y), w1, rest, alpha_t, 0.0, iterations,
                                              1e-7 * rest, shake_passes, shake_stall)
     v1 += (an - a) / h
     if damping > 0.0 and active:  # a slack rope neither pushes nor damps
         d = an - q
         n = d / max(abs(d), 1e-12)
-        b_h = h * damping / rest
+        b_h = h * damping / span
         mu = (v1 * n.conjugate()).real / (w1 + 1.0 / b_h)
         v1 -= w1 * n * mu
     return True, swept, count, an, v1, passes, lam
@@ -102,6 +103,6 @@ def warm_up() -> None:
     pts = np.array(((0.6, -0.2), (5.0, 5.0)))
     fixed = np.array((0.0, 0.0, -1.0, 0.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1e8, 10.0, 10.0, 4.0, 0.5, -1.0, -1.0, 1.0, 1.0))
     for integrate in (True, False):
-        common_substep(0.6, -0.5, 0.5, -0.5, 0.7, 0.78, 0.1 + 0.2j, 0.2, 0.7, 1e-3, fixed,
+        common_substep(0.6, -0.5, 0.5, -0.5, 0.7, 0.78, 0.1 + 0.2j, 0.2, 0.7, 0.7, 1e-3, fixed,
                        np.array((0, 1), dtype=np.int64), pts, np.zeros(2, dtype=np.int64), 0.1 + 0.19j, integrate,
                        -9.81j, NO_EVENT)
