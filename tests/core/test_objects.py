@@ -92,6 +92,51 @@ def test_anchor_follows_a_moving_platform(kind):
     assert world.avatar.body.position.x > 15.0
 
 
+def _swing_energy_drift(world, anchor_body, seconds: float) -> float:
+    """Largest change of the mechanical energy of avatar and rope in the anchor body's frame
+    (velocities relative to it), over ``seconds`` after the first second, as a fraction of the
+    60° swing's energy. Undamped: what the rope's solver adds or takes."""
+    rope, b = world.rope, world.avatar.body
+    m, g, length = b.mass, world.params["gravity"], rope.rest_length
+
+    def energy():
+        u = complex(*anchor_body.velocity)
+        v = complex(*b.velocity) - u
+        x, vr = rope._x[1:-1], rope._v[1:-1] - u
+        d = np.abs(np.diff(rope._x))
+        return (0.5 * m * abs(v) ** 2 + m * g * b.position.y + rope.node_mass * g * float(np.sum(x.imag))
+                + 0.5 * rope.node_mass * float(np.sum(np.abs(vr) ** 2))
+                + (float(np.sum(0.5 * rope._stiffness / rope.rest * (d - rope.rest) ** 2)) if rope.compliant else 0.0))
+
+    world.step(60)
+    e0, worst = energy(), 0.0
+    for _ in range(int(seconds * 60)):
+        world.step()
+        worst = max(worst, abs(energy() - e0))
+    return worst / (m * g * length * (1 - math.cos(math.radians(60.0))))
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+def test_a_swing_from_a_gliding_platform_keeps_its_energy_as_one_from_the_ceiling(kind):
+    # A 5 m undamped chain released at 60° under a platform gliding right at 1 m/s: in the
+    # platform's frame it is the same pendulum as one under the ceiling, and keeps its energy as
+    # well (the swing restoration acts in the anchor's frame). With the plain closest-point
+    # projection on a moving anchor it lost 37 % of it in 20 s.
+    params = {"rope.type": kind, "rope.damping": 0.0, "avatar.mass": 5.0}
+    th = math.radians(60.0)
+    worlds = []
+    plat = LevelObject("p", "platform", 5.0, 25.0, 3.0, 0.4, {"dx": 30.0, "speed": 1.0})
+    for ax, ay, objects in ((5.5, 24.8, [plat]), (5.5, 29.5, [])):  # under the platform; under the ceiling
+        world = World(box_level(objects, spawn=(ax + 5.0 * math.sin(th), ay - 5.0 * math.cos(th))), params)
+        assert world.attach((ax, ay)).ok
+        worlds.append(world)
+    moving, still = worlds
+    drift_moving = _swing_energy_drift(moving, moving.objects.bodies[0], 20.0)
+    drift_still = _swing_energy_drift(still, still.space.static_body, 20.0)
+    assert drift_still < 0.01
+    assert drift_moving < 2.0 * drift_still
+
+
 def test_platform_carries_the_avatar():
     plat = LevelObject("p", "platform", 10.0, 3.0, 3.0, 0.3, {"dx": 5.0, "speed": 1.0})
     world = World(box_level([plat], spawn=(10.0, 3.5)))

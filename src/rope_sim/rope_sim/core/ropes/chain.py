@@ -294,7 +294,7 @@ class ChainRope(Rope):
         lam = np.zeros(len(self.rest))
         iterations = int(self.ctx.params()["physics.iterations"])
         share = self._gn_passes
-        restore = static is not None and inv_mass > 0.0 and self._calm + 1 > CALM_SUBSTEPS
+        restore = inv_mass > 0.0 and self._calm + 1 > CALM_SUBSTEPS  # (static or kinematic anchor)
         blocks = self.ctx.blocks
         if blocks is None:
             cand = _NO_CANDIDATES
@@ -346,7 +346,7 @@ class ChainRope(Rope):
         lam = np.zeros(len(self.rest))
         iterations = int(self.ctx.params()["physics.iterations"])
         share = self._gn_passes
-        restore = self._static_anchor is not None and w[-1] > 0.0 and self._calm + 1 > CALM_SUBSTEPS
+        restore = not self._dynamic_anchor and w[-1] > 0.0 and self._calm + 1 > CALM_SUBSTEPS
         blocks = self.ctx.blocks
         if blocks is None:
             cand = _NO_CANDIDATES
@@ -459,8 +459,9 @@ class ChainRope(Rope):
                 self._calm = 0
             # Only while the projection keeps converging: turning a chain whose projection falls
             # short feeds its error into the swing (and can blow its energy up).
-            # (it turns the chain about node 0: not while the avatar end is pinned, w = 0, too)
-            if first and self._static_anchor is not None and w[-1] > 0.0 and self._calm > CALM_SUBSTEPS:
+            # (it turns the chain about node 0, static or on a kinematic body: not while the avatar
+            # end is pinned, w = 0, too, nor on a dynamic body, which the rope moves)
+            if first and not self._dynamic_anchor and w[-1] > 0.0 and self._calm > CALM_SUBSTEPS:
                 m = self._point_masses(w)
                 xn = chain_solver.restore_swing(xn, start, v, m, h)
             first = False

@@ -224,7 +224,7 @@ def explicit_forces(z: np.ndarray, v: np.ndarray, rest: np.ndarray, k: np.ndarra
 
 
 def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, m: np.ndarray, h: float) -> np.ndarray:
-    """Turn the projected chain about its fixed anchor ``z[0]`` to keep the swing's angular momentum.
+    """Turn the projected chain about its anchor ``z[0]`` to keep the swing's angular momentum.
 
     The length constraints and the anchor's reaction exert no torque about the anchor, so over a
     substep the chain's angular momentum about it changes only by what pymunk applied (gravity,
@@ -238,7 +238,11 @@ def restore_swing(z: np.ndarray, z_start: np.ndarray, v_free: np.ndarray, m: np.
     0 where fixed; node 0 is the anchor. Turned by φ the momentum is Im(A·e^{iφ})/h with
     A = Σ m·conj(z_start − a)·(z − a), so the angle is exact: |A|·sin(arg A + φ) = h·W; of its
     two solutions the smaller turn, and none above 0.1 rad (a contact moved the chain, not the
-    projection). Returns the turned positions (``z`` itself when it does not turn).
+    projection). An anchor on a kinematic body (a moving platform) moves at a velocity pymunk
+    sets, ``v_free[0]``: the same holds in its frame (lever arms from where it started, velocities
+    relative to it; a change of its velocity between substeps is, in that frame, a uniform kick
+    pymunk's velocities already carry). Returns the turned positions (``z`` itself when it does
+    not turn).
     """
     out, turned = mk.restore_swing(_xy(z), _xy(z_start), _xy(v_free), _f64(m), float(h))
     return out.view(np.complex128) if turned else z

@@ -76,14 +76,18 @@ def explicit_forces(z, v, rest, k, b):
 
 @kernel
 def restore_swing(z, z_start, v_free, m, h):
-    """The turn about node 0 that gives SHAKE's discrete angular momentum. Returns (turned
-    positions, whether it turned): not when no turn of at most 0.1 rad does it."""
-    ax, ay = z[0], z[1]
+    """The turn about node 0 that gives SHAKE's discrete angular momentum, in the frame of node 0
+    (a kinematic anchor moves at its velocity ``v_free[0]``; a static one is at rest, and the
+    frame is the level's). Returns (turned positions, whether it turned): not when no turn of
+    at most 0.1 rad does it."""
+    ax, ay = z[0], z[1]  # the anchor now: the turn is about it
+    sx, sy = z_start[0], z_start[1]  # where it was at the substep's start
+    ux, uy = v_free[0], v_free[1]  # its velocity over the substep
     want, a_re, a_im = 0.0, 0.0, 0.0
     for i in range(m.shape[0]):
-        px = (z_start[2 * i] - ax) * m[i]  # r0 = conj(z_start − a)·m = (px, −py)
-        py = (z_start[2 * i + 1] - ay) * m[i]
-        want += px * v_free[2 * i + 1] - py * v_free[2 * i]
+        px = (z_start[2 * i] - sx) * m[i]  # r0 = conj(z_start − a)·m = (px, −py)
+        py = (z_start[2 * i + 1] - sy) * m[i]
+        want += px * (v_free[2 * i + 1] - uy) - py * (v_free[2 * i] - ux)
         qx, qy = z[2 * i] - ax, z[2 * i + 1] - ay
         a_re += px * qx + py * qy
         a_im += px * qy - py * qx
