@@ -26,9 +26,9 @@ def directions(z, length, nx, ny):
         dy = z[2 * s + 3] - z[2 * s + 1]
         ln = math.sqrt(dx * dx + dy * dy)
         length[s] = ln
-        lm = max(ln, 1e-12)
-        nx[s] = dx / lm
-        ny[s] = dy / lm
+        inv = 1.0 / max(ln, 1e-12)
+        nx[s] = dx * inv
+        ny[s] = dy * inv
 
 
 @kernel

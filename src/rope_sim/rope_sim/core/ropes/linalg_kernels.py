@@ -15,24 +15,28 @@ from ..jit import kernel
 @kernel
 def spd_tridiag_solve(d, e, b, x):
     """Solve the symmetric positive definite tridiagonal system (diagonal ``d``, off-diagonal
-    ``e``) for ``b`` into ``x``: LDLᵀ as LAPACK ``dptsv`` (``dpttrf`` + ``dpttrs``). ``d``, ``e``
-    are overwritten by the factors. Returns LAPACK's info: 0, or k > 0 when pivot k is not
-    positive (``x`` is then undefined)."""
+    ``e``) for ``b`` into ``x``: LDLᵀ as LAPACK ``dptsv`` (``dpttrf`` + ``dpttrs``), the forward
+    substitution in the factorization's loop. ``d``, ``e`` are overwritten by the factors (``d``
+    by the pivots' reciprocals: the back substitution multiplies, so the only division left on
+    the loop's critical path is the pivot's). Returns LAPACK's info: 0, or k > 0 when pivot k is
+    not positive (``x`` is then undefined)."""
     n = d.shape[0]
+    x[0] = b[0]
     for i in range(n - 1):
-        if d[i] <= 0.0:
+        di = d[i]
+        if di <= 0.0:
             return i + 1
+        inv = 1.0 / di
         ei = e[i]
-        e[i] = ei / d[i]
-        d[i + 1] = d[i + 1] - e[i] * ei
+        li = ei * inv
+        d[i], e[i] = inv, li
+        d[i + 1] = d[i + 1] - li * ei
+        x[i + 1] = b[i + 1] - x[i] * li
     if d[n - 1] <= 0.0:
         return n
-    x[0] = b[0]
-    for i in range(1, n):
-        x[i] = b[i] - x[i - 1] * e[i - 1]
     x[n - 1] = x[n - 1] / d[n - 1]
     for i in range(n - 2, -1, -1):
-        x[i] = x[i] / d[i] - x[i + 1] * e[i]
+        x[i] = x[i] * d[i] - x[i + 1] * e[i]
     return 0
 
 
@@ -77,20 +81,23 @@ def band_ldl_solve(ab, b):
     """Solve A x = b in place for a symmetric positive definite band matrix in LAPACK's lower
     band storage (``ab[i - j, j] = A[i, j]``, ``ab.shape[0] - 1`` sub-diagonals): A = L·D·Lᵀ
     (the band form of ``dptsv``'s LDLᵀ), then the two triangular solves. ``ab`` is overwritten
-    by the factors (D on the diagonal row, L's unit-diagonal columns below). Returns info: 0, or
-    k > 0 when pivot k is not positive (or NaN): where ``dpbsv``'s Cholesky stops too, its pivot
-    being the square root of this one. No square roots: the factorization's critical path (one
-    pivot to the next) is a division, a product and a difference, so it takes a third less time
-    than the Cholesky's at a few hundred unknowns; three sub-diagonals (full Newton's) unrolled."""
+    by the factors (D's reciprocals on the diagonal row, L's unit-diagonal columns below).
+    Returns info: 0, or k > 0 when pivot k is not positive (or NaN): where ``dpbsv``'s Cholesky
+    stops too, its pivot being the square root of this one. No square roots, and one division a
+    pivot: the factorization's critical path (one pivot to the next) is a division, a product
+    and a difference, a third less time than the Cholesky's at a few hundred unknowns; three
+    sub-diagonals (full Newton's) unrolled."""
     kd = ab.shape[0] - 1
     n = ab.shape[1]
     for j in range(n):
         dj = ab[0, j]
         if dj <= 0.0 or dj != dj:
             return j + 1
+        inv = 1.0 / dj
+        ab[0, j] = inv
         if kd == 3 and j + 3 < n:
             a1, a2, a3 = ab[1, j], ab[2, j], ab[3, j]
-            l1, l2, l3 = a1 / dj, a2 / dj, a3 / dj
+            l1, l2, l3 = a1 * inv, a2 * inv, a3 * inv
             ab[0, j + 1] -= a1 * l1
             ab[1, j + 1] -= a2 * l1
             ab[2, j + 1] -= a3 * l1
@@ -101,17 +108,17 @@ def band_ldl_solve(ab, b):
             continue
         kn = min(kd, n - 1 - j)
         for c in range(kn):  # the trailing block minus a·lᵀ (a the column below the pivot, l = a / d)
-            lc = ab[1 + c, j] / dj
+            lc = ab[1 + c, j] * inv
             for r in range(c, kn):
                 ab[r - c, j + 1 + c] -= ab[1 + r, j] * lc
         for r in range(1, kn + 1):
-            ab[r, j] = ab[r, j] / dj
+            ab[r, j] = ab[r, j] * inv
     for j in range(n):  # L y = b
         bj = b[j]
         for r in range(1, min(kd, n - 1 - j) + 1):
             b[j + r] -= ab[r, j] * bj
     for j in range(n):  # D z = y
-        b[j] = b[j] / ab[0, j]
+        b[j] = b[j] * ab[0, j]
     for j in range(n - 1, -1, -1):  # Lᵀ x = z
         s = b[j]
         for r in range(min(kd, n - 1 - j), 0, -1):
