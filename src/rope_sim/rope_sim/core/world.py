@@ -33,6 +33,7 @@ from .ropes import ROPE_TYPES
 from .ropes.base import CAT_LEVEL, SOLID_MASK, Anchor, RopeContext
 from .ropes.body_io import get_position, get_velocity
 from .ropes.contact import BlockSet
+from .space_step import step_space
 
 INPUT_LIMIT = 1e3  # |input| above this is garbage, not a stronger press
 WINCH_SLIP_WEIGHTS = 20.0  # the winch slips above this many avatar weights of tension
@@ -339,7 +340,7 @@ class World:
                 rope.pre_substep(h)
             if objects is not None:
                 objects.pre_substep(h)
-            self.space.step(h)
+            step_space(self.space, h)
             if rope is not None:
                 rope.post_substep(h)
                 tension = rope.tension

@@ -13,7 +13,7 @@ import pymunk
 from .base import SOLID_MASK, RopeContext
 
 CLEAR_MARGIN = 1e-3  # m: the avatar's box must stay this far from every block to skip the push-out
-NEAR_BOX = 0.5  # m: the blocks near the avatar are looked up again when it has moved this far
+NEAR_BOX = 1.0  # m: the blocks near the avatar are looked up again when it has moved this far
 
 
 class AvatarPushOut:
@@ -25,7 +25,7 @@ class AvatarPushOut:
         self.reach = max(max(b.right - x, x - b.left, b.top - y, y - b.bottom)
                          for b in (sh.cache_bb() for sh in ctx.avatar.shapes))
         self.clear: tuple | None = None  # (x0, y0, x1, y1): the centre there touches no block
-        self._near: tuple | None = None  # (x0, y0, x1, y1, blocks): the blocks near a box of centres
+        self._near: tuple | None = None  # (x0, y0, x1, y1, look-up x, y, blocks): the blocks near a box of centres
 
     def near(self, x: float, y: float) -> bool:
         """Whether the avatar centred at (x, y) may overlap a static block (False: it cannot)."""
@@ -38,14 +38,15 @@ class AvatarPushOut:
         r, m = self.reach, NEAR_BOX
         near = self._near
         if near is None or not (near[0] < x < near[2] and near[1] < y < near[3]):
-            # the blocks within 2m of the avatar's box: any other stays more than m away while its
-            # centre keeps within m of here
+            # the blocks within 2m of the avatar's box centred here (the look-up point)
             idx = b.near(x - r - 2 * m, y - r - 2 * m, x + r + 2 * m, y + r + 2 * m)
-            near = self._near = (x - m, y - m, x + m, y + m,
+            near = self._near = (x - m, y - m, x + m, y + m, x, y,
                                  [(float(b.x0[i]), float(b.y0[i]), float(b.x1[i]), float(b.y1[i])) for i in idx])
-        # how far the avatar's box may move (in x and y alike) before it touches the nearest block
-        free = m
-        for x0, y0, x1, y1 in near[4]:
+        # how far the avatar's box may move (in x and y alike) before it touches the nearest block:
+        # a block not listed is at least 2m from the box at the look-up point, so 2m less the
+        # centre's offset from there (at least m) from it now
+        free = 2 * m - max(abs(x - near[4]), abs(y - near[5]))
+        for x0, y0, x1, y1 in near[6]:
             free = min(free, max(x0 - (x + r), (x - r) - x1, y0 - (y + r), (y - r) - y1))
         free -= CLEAR_MARGIN
         if free <= 0.0:
