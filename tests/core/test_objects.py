@@ -137,6 +137,35 @@ def test_a_swing_from_a_gliding_platform_keeps_its_energy_as_one_from_the_ceilin
     assert drift_moving < 2.0 * drift_still
 
 
+def test_a_straight_rope_from_a_gliding_platform_keeps_its_energy():
+    # The straight rope's 5 m swing under a platform gliding right at 1 m/s, the avatar starting
+    # at the platform's speed, undamped, 20 s at 60 Hz x 2: integrated in the platform's frame
+    # (StraightRope._fly_carried), it keeps its energy there to 1e-6 of the swing's, as under a
+    # static anchor. Projected on the moving anchor it lost 49 % of it.
+    th = math.radians(60.0)
+    ax, ay = 5.5, 24.8  # the platform's underside
+    plat = LevelObject("p", "platform", 5.0, 25.0, 3.0, 0.4, {"dx": 30.0, "speed": 1.0})
+    world = World(box_level([plat], spawn=(ax + 5.0 * math.sin(th), ay - 5.0 * math.cos(th))),
+                  {"rope.type": "straight", "rope.damping": 0.0, "avatar.mass": 5.0})
+    assert world.attach((ax, ay)).ok
+    b, rope, body = world.avatar.body, world.rope, world.objects.bodies[0]
+    b.velocity = (1.0, 0.0)
+    g = world.params["gravity"]
+
+    def energy():
+        v = complex(*b.velocity) - complex(*body.velocity)
+        return 0.5 * 5.0 * abs(v) ** 2 + 5.0 * g * b.position.y + rope.energy(g)
+
+    world.step()
+    e0, worst = energy(), 0.0
+    for _ in range(20 * 60):
+        world.step()
+        worst = max(worst, abs(energy() - e0))
+    assert world.rope is rope and not rope.pivots
+    assert b.position.x > 20.0  # carried along
+    assert worst / (5.0 * g * 5.0 * (1 - math.cos(th))) < 1e-6
+
+
 def test_platform_carries_the_avatar():
     plat = LevelObject("p", "platform", 10.0, 3.0, 3.0, 0.3, {"dx": 5.0, "speed": 1.0})
     world = World(box_level([plat], spawn=(10.0, 3.5)))

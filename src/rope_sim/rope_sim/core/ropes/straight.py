@@ -7,8 +7,10 @@ segments' lengths. The rope slides freely round its pivots, so its stretch sprea
 the whole rope: the moving segment's stiffness is EA / (the whole rest length) (``_span``), and
 a wrap or an unwrap leaves the tension as it was. In the air, from a static point, it is an
 elastic pendulum, integrated in micro-steps that follow its axial vibration, wraps and unwraps
-located inside the integration (``_fly``, elastic_kernels.py); otherwise (on the ground, reeling,
-moving fixed points, a segment too stiff to follow) it is projected exactly by the chain solver
+located inside the integration (``_fly``, elastic_kernels.py), and so it is from an anchor on a
+kinematic body without pivots, in the anchor's frame (``_fly_carried``); otherwise (on the
+ground, reeling, other moving fixed points, a segment too stiff to follow) it is projected
+exactly by the chain solver
 (XPBD, one segment: compliance = span / EA). EA = 1e8 N makes it practically inextensible.
 
 Wrapping (after every ``space.step``). The moving segment swept the triangle (P, A0, A1): P the
@@ -331,7 +333,9 @@ class StraightRope(Rope):
         # SHAKE needs the segment's direction at the start of the substep: not known once the
         # segment starts at a new pivot (a wrap or unwrap this substep): closest point then
         self._start = a0 if (pivots[-1] if pivots else None) is last_before else None
-        if self.ctx.options.pinned_fast_path and not self._moving:
+        if self._moving and self._carried_flies(h, ax, ay, v1):
+            self._fly_carried(h, ax, ay, v1, lam)
+        elif self.ctx.options.pinned_fast_path and not self._moving:
             qx, qy = pivots[-1].anchor.xy() if pivots else self.anchor.xy()
             self._project_static(h, complex(qx, qy), complex(ax, ay), lam, True, v1)
         else:
@@ -351,6 +355,45 @@ class StraightRope(Rope):
             return False
         return direct(micro_steps)(1.0 / get_mass(self._handle), self._span(), self._stiffness, self._damping,
                                    h) > 0
+
+    def _carried_flies(self, h: float, ax: float, ay: float, v1: complex) -> bool:
+        """Whether this substep of a rope on a moving anchor is integrated in the anchor's frame
+        (``_fly_carried``): no pivots, the anchor on a kinematic body (a platform, which moves
+        at the velocity pymunk was given for the substep), and ``_flies``'s conditions of the
+        air. A dynamic anchor, which the rope itself moves, or pivots are projected."""
+        if self.pivots or self.anchor.body.body_type != pymunk.Body.KINEMATIC:
+            return False
+        v0 = self._v0
+        if (v0 is None or not self.ctx.options.free_flight or self._project_next or self._reel_steps > 0
+                or self.ctx.grip() * h * h > 0.0 or self._blocks.near(ax, ay)
+                or not direct(in_free_fall)(complex(ax, ay), v1, v0, h, self._a0, self._g)):
+            return False
+        return direct(micro_steps)(1.0 / get_mass(self._handle), self._span(), self._stiffness, self._damping,
+                                   h) > 0
+
+    def _fly_carried(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
+        """The substep integrated as ``_fly`` does, in the frame of an anchor moving at a constant
+        velocity u over the substep (Galilean: the same elastic pendulum there), the avatar
+        predicted at (ax, ay) with velocity ``v1``. The sweep, the unwrap test and the moving
+        boxes were asked already (``_substep_steps``) and left no pivot."""
+        handle = self._handle
+        w1 = 1.0 / get_mass(handle)
+        qx, qy = self.anchor.xy()
+        uv = self.anchor.velocity()
+        u = complex(uv[0], uv[1])
+        q = complex(qx, qy)  # where the anchor ends the substep; it started at q - h·u
+        v0 = self._v0
+        f = (v1 - v0) / h
+        rel = complex(ax, ay) - h * v1 - (q - h * u)  # the avatar's start, from the anchor's
+        span = self._span()
+        n = direct(micro_steps)(w1, span, self._stiffness, self._damping, h)
+        x, v, done, _ = direct(integrate_pinned)(0j, rel, v0 - u, f, w1, self._last_rest, span, self._stiffness,
+                                                 self._damping, h / n, n, NO_EVENT)
+        x, v = x + q, v + u
+        self.passes = done
+        set_position(handle, (x.real, x.imag))
+        set_velocity(handle, (v.real, v.imag))
+        lam[0] = direct(multiplier)(q, x, self._last_rest, span, self._stiffness, h)  # (the contact rounds' start)
 
     def _fly(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
         """The substep integrated from its start, the avatar predicted at (ax, ay) with velocity
