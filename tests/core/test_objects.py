@@ -166,6 +166,54 @@ def test_a_straight_rope_from_a_gliding_platform_keeps_its_energy():
     assert worst / (5.0 * g * 5.0 * (1 - math.cos(th))) < 1e-6
 
 
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+def test_a_slack_rope_from_a_gliding_platform_does_not_push_the_standing_avatar_back(kind):
+    # The avatar stands on the floor under a platform gliding right at 0.5 m/s, its rope paid out
+    # slack for a second. The rope can pull it along (right) but never push it (left): the swing
+    # restoration does not turn the chain while the feet hold the avatar on the ground. (With
+    # it, the turn in the platform's frame slid the avatar back by 6 cm.)
+    plat = LevelObject("p", "platform", 10.0, 4.0, 3.0, 0.4, {"dx": 8.0, "speed": 0.5})
+    world = World(box_level([plat], spawn=(10.0, 0.8)), {"rope.type": kind})
+    world.step(30)
+    x0 = world.avatar.body.position.x
+    assert world.attach((10.0, 3.8)).ok
+    world.set_input(0, 1)
+    world.step(30)
+    world.set_input(0, 0)
+    xs, grounded = [], 0
+    for _ in range(600):
+        world.step()
+        xs.append(world.avatar.body.position.x)
+        grounded += world.avatar.on_ground
+    assert world.rope is not None and grounded > 100
+    assert xs[-1] > x0 + 1.0  # pulled along
+    assert min(xs) > x0 - 1e-4
+
+
+def test_a_straight_rope_bent_round_a_floating_crate_keeps_its_rest_length():
+    # No gravity; the avatar flies past a free crate and the straight rope bends round it. The
+    # pull moves the crate, so the fixed segment's length changes; the rope slides over the
+    # pivot and its whole rest length stays as it was, and the tension is EA times the whole
+    # rope's strain. (The moving segment's rest length used to catch up only a substep later, so
+    # the rest length read at the frame's end strayed by 7e-5 of itself.)
+    ea = 2e4
+    world = World(box_level([crate(x=5.0, y=10.3, size=0.5, mass=2.0)], spawn=(10.0, 9.0)),
+                  {"gravity": 0.0, "rope.type": "straight", "rope.stiffness": ea, "rope.damping": 0.0})
+    assert world.attach((0.5, 10.0)).ok
+    world.avatar.body.velocity = (2.0, 6.0)
+    rope, body = world.rope, world.objects.bodies[0]
+    r0 = rope.rest_length
+    bent = 0
+    for _ in range(240):
+        world.step()
+        if any(p.anchor.body is body for p in rope.pivots):
+            bent += 1
+            assert abs(rope.rest_length - r0) <= 1e-12 * r0
+            if rope.tension > 1.0:
+                assert rope.tension == pytest.approx(ea * (rope.length / rope.rest_length - 1.0), rel=1e-9)
+    assert world.rope is rope and bent > 100
+
+
 def test_platform_carries_the_avatar():
     plat = LevelObject("p", "platform", 10.0, 3.0, 3.0, 0.3, {"dx": 5.0, "speed": 1.0})
     world = World(box_level([plat], spawn=(10.0, 3.5)))

@@ -1,5 +1,6 @@
 """core/space_step.py: pymunk's step without its Python bookkeeping gives the same numbers, and
-hands anything pending (bodies to check, deferred adds, post-step callbacks) to Space.step."""
+hands anything pending (bodies to check, deferred adds, post-step callbacks) to Space.step, and
+does what a collision callback defers during the step after it, as Space.step does."""
 from __future__ import annotations
 
 import pymunk
@@ -48,3 +49,27 @@ def test_pending_work_is_left_to_space_step():
     space.add(bad, pymunk.Circle(bad, 0.1))
     with pytest.raises(AssertionError):
         step_space(space, 1 / 240)
+
+
+def test_what_a_collision_callback_defers_is_done_after_the_step():
+    # a callback that removes the box when it touches the floor and registers a post-step
+    # callback: both wait for the step to end (the space is locked during it) and both happen
+    # right after it, in the same call
+    space, box = _space()
+    shape = next(iter(box.shapes))
+    shape.collision_type = 1
+    step, began, seen = [0], [], []
+
+    def begin(arbiter, s, data):
+        began.append(step[0])
+        s.remove(box, shape)  # (deferred: the space is locked)
+        s.add_post_step_callback(lambda sp, key: seen.append((step[0], box in sp.bodies)), "after")
+
+    space.on_collision(1, None, begin=begin)
+    for k in range(480):
+        step[0] = k
+        step_space(space, 1 / 240)
+        if began:
+            break
+    assert began and seen == [(began[0], False)]
+    assert box not in space.bodies and shape not in space.shapes

@@ -460,8 +460,10 @@ class ChainRope(Rope):
             # Only while the projection keeps converging: turning a chain whose projection falls
             # short feeds its error into the swing (and can blow its energy up).
             # (it turns the chain about node 0, static or on a kinematic body: not while the avatar
-            # end is pinned, w = 0, too, nor on a dynamic body, which the rope moves)
-            if first and not self._dynamic_anchor and w[-1] > 0.0 and self._calm > CALM_SUBSTEPS:
+            # end is pinned, w = 0, too, nor on a dynamic body, which the rope moves, nor while the
+            # feet hold the avatar on the ground, where the turn would slide it along the floor)
+            if (first and not self._dynamic_anchor and w[-1] > 0.0 and self._calm > CALM_SUBSTEPS
+                    and self.ctx.grip() == 0.0):
                 m = self._point_masses(w)
                 xn = chain_solver.restore_swing(xn, start, v, m, h)
             first = False

@@ -582,6 +582,11 @@ class StraightRope(Rope):
             body.position = (p.x + h * (v.x - v0.x), p.y + h * (v.y - v0.y))
             body.angle = body.angle + h * (body.angular_velocity - w0)
         self._body_v0 = []
+        self._rebase_fixed()
+
+    def _rebase_fixed(self) -> None:
+        """The fixed points moved: the moving segment takes up (or gives) what the fixed ones lost
+        (or gained), so the whole rope's rest length stays as it was."""
         fixed = self._fixed_length()
         self._last_rest = max(self._last_rest - (fixed - self._fixed_ref), MIN_LAST)
         self._fixed_ref = fixed
@@ -692,6 +697,8 @@ class StraightRope(Rope):
             b.position = (float(c.real) - off.x, float(c.imag) - off.y)
             b.velocity = (float(vb[k].real), float(vb[k].imag))
             b.angular_velocity = float(wb[k])
+        if bodies:  # the pull moved the fixed points on them: the rope slides over its pivots (_follow_bodies)
+            self._rebase_fixed()
 
     # --- control --------------------------------------------------------------------
     @property
