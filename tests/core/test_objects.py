@@ -214,6 +214,32 @@ def test_a_straight_rope_bent_round_a_floating_crate_keeps_its_rest_length():
     assert world.rope is rope and bent > 100
 
 
+def test_reeling_under_a_gliding_platform_pulls_as_under_the_ceiling():
+    # A straight rope hanging 6 m under a platform gliding at 1 m/s (the avatar moving with it),
+    # reeled in at the default speed for a second: in the platform's frame it is the same rope
+    # as one hanging under the ceiling, so the tensions match frame by frame. (The carried
+    # flight once ran in the last reel substep of each frame, with the rest length it had just
+    # changed: the mean tension read 148 N against 162 N.)
+    tensions = []
+    for ax, ay, objects in ((5.5, 24.8, [LevelObject("p", "platform", 5.0, 25.0, 3.0, 0.4,
+                                                       {"dx": 30.0, "speed": 1.0})]),
+                            (5.5, 29.5, [])):
+        world = World(box_level(objects, spawn=(ax, ay - 6.0)), {"rope.type": "straight"})
+        assert world.attach((ax, ay)).ok
+        if objects:
+            world.avatar.body.velocity = (1.0, 0.0)
+        world.step(120)  # settled, hanging
+        seen = []
+        world.set_input(0, -1)
+        for _ in range(60):
+            world.step()
+            seen.append(world.rope.tension)
+        tensions.append(np.array(seen))
+    carried, still = tensions
+    assert still.mean() > 100.0  # the winch pulls (the avatar weighs 49 N)
+    np.testing.assert_allclose(carried, still, rtol=1e-6)
+
+
 def test_platform_carries_the_avatar():
     plat = LevelObject("p", "platform", 10.0, 3.0, 3.0, 0.3, {"dx": 5.0, "speed": 1.0})
     world = World(box_level([plat], spawn=(10.0, 3.5)))

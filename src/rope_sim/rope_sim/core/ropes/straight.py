@@ -322,6 +322,7 @@ class StraightRope(Rope):
             return
         pivots = self.pivots
         last_before = pivots[-1] if pivots else None
+        reeling = self._reel_steps > 0  # (before this substep's share: the last one counts it down to 0)
         a0 = self._a0
         self._sweep(a0.real, a0.imag, ax, ay)
         if pivots:
@@ -333,7 +334,7 @@ class StraightRope(Rope):
         # SHAKE needs the segment's direction at the start of the substep: not known once the
         # segment starts at a new pivot (a wrap or unwrap this substep): closest point then
         self._start = a0 if (pivots[-1] if pivots else None) is last_before else None
-        if self._moving and self._carried_flies(h, ax, ay, v1):
+        if self._moving and not reeling and self._carried_flies(h, ax, ay, v1):
             self._fly_carried(h, ax, ay, v1, lam)
         elif self.ctx.options.pinned_fast_path and not self._moving:
             qx, qy = pivots[-1].anchor.xy() if pivots else self.anchor.xy()
@@ -360,11 +361,12 @@ class StraightRope(Rope):
         """Whether this substep of a rope on a moving anchor is integrated in the anchor's frame
         (``_fly_carried``): no pivots, the anchor on a kinematic body (a platform, which moves
         at the velocity pymunk was given for the substep), and ``_flies``'s conditions of the
-        air. A dynamic anchor, which the rope itself moves, or pivots are projected."""
+        air (the caller checks that nothing is being reeled). A dynamic anchor, which the rope
+        itself moves, or pivots are projected."""
         if self.pivots or self.anchor.body.body_type != pymunk.Body.KINEMATIC:
             return False
         v0 = self._v0
-        if (v0 is None or not self.ctx.options.free_flight or self._project_next or self._reel_steps > 0
+        if (v0 is None or not self.ctx.options.free_flight or self._project_next
                 or self.ctx.grip() * h * h > 0.0 or self._blocks.near(ax, ay)
                 or not direct(in_free_fall)(complex(ax, ay), v1, v0, h, self._a0, self._g)):
             return False
@@ -393,6 +395,12 @@ class StraightRope(Rope):
         self.passes = done
         set_position(handle, (x.real, x.imag))
         set_velocity(handle, (v.real, v.imag))
+        if self._objects is not None:
+            self._wrap_boxes(x.real, x.imag)
+            if self.pivots:  # bent round a moving box where the flight ended: projected, as _fly does
+                self._start = None
+                self._project(h, x.real, x.imag, lam, damp=True)
+                return
         lam[0] = direct(multiplier)(q, x, self._last_rest, span, self._stiffness, h)  # (the contact rounds' start)
 
     def _fly(self, h: float, ax: float, ay: float, v1: complex, lam) -> None:
