@@ -343,28 +343,26 @@ class StraightRope(Rope):
             self._project(h, ax, ay, lam, damp=True)
 
     def _flies(self, h: float, ax: float, ay: float, v1: complex) -> bool:
-        """Whether this substep is integrated (elastic_kernels.py): static fixed points, the feet
-        not holding, nothing to reel, no live stiffness change, the avatar's start velocity known,
-        no static block within its reach, pymunk's substep free fall from where the last one left
-        it (elastic_kernels.in_free_fall),
-        and a segment whose vibration elastic_kernels.micro_steps can follow. (common_substep
-        decides the same.)"""
-        v0 = self._v0
-        if (v0 is None or not self.ctx.options.free_flight or self._project_next or self._reel_steps > 0
-                or self.ctx.grip() * h * h > 0.0 or self._blocks.near(ax, ay)
-                or not direct(in_free_fall)(complex(ax, ay), v1, v0, h, self._a0, self._g)):
-            return False
-        return direct(micro_steps)(1.0 / get_mass(self._handle), self._span(), self._stiffness, self._damping,
-                                   h) > 0
+        """Whether this substep is integrated (elastic_kernels.py): static fixed points (the
+        caller's), nothing to reel, and ``_in_the_air``. (common_substep decides the same.)"""
+        return self._reel_steps == 0 and self._in_the_air(h, ax, ay, v1)
 
     def _carried_flies(self, h: float, ax: float, ay: float, v1: complex) -> bool:
         """Whether this substep of a rope on a moving anchor is integrated in the anchor's frame
         (``_fly_carried``): no pivots, the anchor on a kinematic body (a platform, which moves
-        at the velocity pymunk was given for the substep), and ``_flies``'s conditions of the
-        air (the caller checks that nothing is being reeled). A dynamic anchor, which the rope
-        itself moves, or pivots are projected."""
+        at the velocity pymunk was given for the substep), and ``_in_the_air`` (the caller checks
+        that nothing is being reeled). A dynamic anchor, which the rope itself moves, or pivots
+        are projected."""
         if self.pivots or self.anchor.body.body_type != pymunk.Body.KINEMATIC:
             return False
+        return self._in_the_air(h, ax, ay, v1)
+
+    def _in_the_air(self, h: float, ax: float, ay: float, v1: complex) -> bool:
+        """The flight's conditions of the avatar, predicted at (ax, ay) with velocity ``v1``: the
+        feet not holding, no live stiffness change, its start velocity known, no static block
+        within its reach, pymunk's substep free fall from where the last one left it
+        (elastic_kernels.in_free_fall), and a segment whose vibration elastic_kernels.micro_steps
+        can follow."""
         v0 = self._v0
         if (v0 is None or not self.ctx.options.free_flight or self._project_next
                 or self.ctx.grip() * h * h > 0.0 or self._blocks.near(ax, ay)
