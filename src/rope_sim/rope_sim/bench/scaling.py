@@ -11,7 +11,7 @@ chunk time over ``K`` chunks (the machine is shared, so noise only ever adds tim
   in the same place in each;
 - ropes: N worlds stepped one after the other (what N independent simulations cost), and N
   ropes with their avatars in one pymunk space built from the core classes (what a World with
-  several ropes would cost; each rope's BodyMirror reads the whole space's bodies);
+  several ropes would cost);
 - skips, each measured on and off: merged tiles vs one shape per tile (WorldOptions.merge_tiles,
   default level, the avatar walking), a resting avatar asleep vs kept awake (allow_sleep), a
   world without a rope vs with one (and vs the bare pymunk step of the same space), wrap checks

@@ -5,7 +5,7 @@ write through Python properties; the straight rope reads and writes its avatar a
 substep, where that is a good part of its cost. These are the Chipmunk calls those properties
 make (pymunk's cffi library), called directly: the same numbers, without the wrapping. The
 argument is ``body._body``, the body's native handle (pymunk is pinned in requirements.txt;
-body_mirror.py uses its batch API's internals likewise).
+body_mirror.py reads Chipmunk's body structs in place).
 
 ``get_position(h)`` / ``get_velocity(h)`` return a struct with ``.x`` and ``.y``;
 ``set_position(h, (x, y))`` / ``set_velocity(h, (x, y))`` write one.

@@ -28,7 +28,7 @@ import pymunk
 from . import chain_solver, substep_kernels
 from .base import ROPE_FILTER, Anchor, Rope, RopeContext
 from .body_io import get_mass
-from .body_mirror import BodyMirror, space_gravity
+from .body_mirror import BodyMirror, space_gravity, wake_all
 from .rest import RestMemo
 from .coupling import apply_correction, is_dynamic, point_inverse_mass
 from .grip import holds
@@ -92,7 +92,8 @@ class ChainRope(Rope):
         for i in range(1, n):
             f = i / n
             self._add_node(len(self.bodies), a + f * (b - a), va + f * (vb - va))
-        self.mirror = BodyMirror(ctx.space)
+        self.mirror = BodyMirror()
+        self._woken = False  # whether the first substep woke the space (_wake)
         self._static_anchor = complex(a[0], a[1]) if anchor.is_static else None
         self._rechoose()
         self._x = np.array([complex(*a)] + [complex(*bd.position) for bd in self.bodies] + [complex(*b)])
@@ -170,6 +171,13 @@ class ChainRope(Rope):
             w[0] = point_inverse_mass(self.anchor.body, (x[0].real, x[0].imag), (n.real, n.imag))
         return w
 
+    def _wake(self) -> None:
+        """Wake every body of the space at the rope's first write: nothing sleeps while a rope exists
+        (World._update_sleep), so what slept wakes when it comes, and sleep counts from 0 once it goes
+        (pymunk's idle times stand still meanwhile)."""
+        wake_all(self.ctx.space)
+        self._woken = True
+
     def _push_anchor(self, x0: complex, v0: complex, x1: complex, v1: complex, w0: float, h: float) -> None:
         """Give the anchor's body the correction the projection made to node 0 (see coupling.py)."""
         if not self._dynamic_anchor or w0 <= 0.0:
@@ -189,6 +197,8 @@ class ChainRope(Rope):
             self._anchor_v0 = complex(va[0], va[1])
         if self.method != "explicit":
             return
+        if not self._woken:
+            self._wake()
         x, v = self._gather()
         k = self._stiffness / self.rest
         b = self._damping / self.rest
@@ -205,6 +215,8 @@ class ChainRope(Rope):
         if self.method == "explicit":
             self._x, self._v = self._gather()
             return
+        if not self._woken:
+            self._wake()
         grip = self.ctx.grip()  # N the avatar's feet hold now (0: not standing still on the ground)
         gravity = space_gravity(self.ctx.space)
         done = None
@@ -270,12 +282,11 @@ class ChainRope(Rope):
 
     def _mirrored_substep(self, h: float, gravity: tuple[float, float]) -> tuple | None:
         """The common substep (an anchor that is not dynamic, no feet on the ground, no resting
-        substep kept, two segments or more) by substep_kernels.mirrored_substep, which gathers the
-        state from pymunk's rows and scatters the result back itself. None when it finished the
+        substep kept, two segments or more) by substep_kernels.mirrored_substep, which reads the
+        state from the bodies and writes the result back itself (body_mirror.py). None when it finished the
         substep, else (x, v as pymunk left them, settling, (RAW, xn, λ, passes, converged) of its
         first projection) for post_substep to carry on from."""
         mirror = self.mirror
-        fresh = mirror.rows()
         x, v = self._scratch
         count = len(self._w)
         if x.shape[0] != count:
@@ -306,13 +317,12 @@ class ChainRope(Rope):
         settle_exact = plan[4]
         run = substep_kernels.mirrored_substep
         status, settling, passes, converged, first, unsettled, tension_a, tension_b, summary = run(
-            fresh, mirror.data, mirror.index, za, va, x, v, SETTLE_SPEED, settle_exact, xn, vn, g, h, w, self.rest,
+            mirror.memory, mirror.slots, za, va, x, v, SETTLE_SPEED, settle_exact, xn, vn, g, h, w, self.rest,
             plan[5], lam, iterations, plan[6], share, chain_solver.REAIM_MAX_PASSES, restore, self._x, cand[1],
             self._movable, _rows(blocks), cand[0], cand[3], plan[7], plan[8], CONTACT_ROUNDS,
             chain_solver.GAUSS_NEWTON_PASSES, HARD_GN_PASSES, self._stiffness, self.compliant)
         if status != substep_kernels.DONE:
             return x.copy(), v.copy(), settling, (status, xn, lam, passes, converged)
-        mirror.push()
         self._x, self._v = xn, vn
         self._summary_of = (xn, vn, summary)  # (state_summary's, for this frame's fault check and substep count)
         self.anchor_tension, self.tension = tension_a, tension_b

@@ -8,9 +8,8 @@ push-out's test against the rope's candidate blocks and the velocities. It stops
 (``RAW``) wherever the Python path has a decision to make: the projection did not converge or a
 point left the candidate blocks' box. A point that touches a block takes the contact rounds
 (``contact_rounds``, ChainRope._project's loop). At RAW the caller carries on from the raw
-projection exactly as if it had made it itself. ``mirrored_substep`` wraps it with the copies out of
-and back into pymunk's batch rows (body_mirror.gather, scatter), so the common substep is one call
-from Python.
+projection exactly as if it had made it itself. ``mirrored_substep`` wraps it with the reads and writes of the
+bodies' state (body_mirror.gather, scatter), so the common substep is one call from Python.
 
 The kernels it runs are called through their modules (``ck.gauss_newton``), so that its source run
 as Python calls whatever those modules hold (tests/core/test_kernels.py records their inputs).
@@ -128,21 +127,21 @@ def chain_substep(x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, sha
 
 
 @kernel
-def mirrored_substep(fresh, data, index, anchor_z, anchor_v, x, v, settle_speed, settle_exact, xn, vn, g, h, w,
+def mirrored_substep(memory, slots, anchor_z, anchor_v, x, v, settle_speed, settle_exact, xn, vn, g, h, w,
                      rest, alpha_t, lam, iterations, tol, share, reaim_max, restore, start, rad, movable, blocks,
                      idx, box, b_h, damped, rounds, later_share, other_share, stiffness, compliant):
-    """``chain_substep`` from pymunk's rows to pymunk's rows, in one call (BodyMirror's buffers):
-    gathers the state from ``fresh`` into ``x``, ``v`` (body_mirror.gather, ``index`` and the write
-    buffer ``data`` as BodyMirror keeps them), solves the substep, the settling projection
-    (``exact`` = ``settle_exact``) when the avatar end is slower than ``settle_speed``, with the
-    point masses made from ``w`` when ``restore``, and leaves its positions and velocities in
-    ``xn``, ``vn`` (at RAW: the first projection's and ``v``). At DONE it also scatters them into
-    ``data`` and finds the end tensions and the result's ``motion_kernels.state_summary``.
+    """``chain_substep`` from the bodies to the bodies, in one call: reads the state into ``x``,
+    ``v`` (body_mirror.gather, ``memory`` and ``slots`` as BodyMirror keeps them), solves the
+    substep, the settling projection (``exact`` = ``settle_exact``) when the avatar end is slower
+    than ``settle_speed``, with the point masses made from ``w`` when ``restore``, and leaves its
+    positions and velocities in ``xn``, ``vn`` (at RAW: the first projection's and ``v``). At
+    DONE it also writes them into the bodies and finds the end tensions and the result's
+    ``motion_kernels.state_summary``.
     Returns (status, settling, passes, converged, first round's passes, any later round
     unconverged, anchor end tension, avatar end tension, summary); the tensions are 0 and the
     summary is not the result's unless DONE. Writing into arrays the caller made, rather than
     returning new ones, spares numba making Python arrays of them."""
-    bm.gather(fresh, data, index, anchor_z, anchor_v, x, v)
+    bm.gather(memory, slots, anchor_z, anchor_v, x, v)
     end = v[v.shape[0] - 1]
     settling = np.hypot(end.real, end.imag) < settle_speed  # (numpy's abs of a complex: the C hypot)
     exact = settle_exact if settling else 0.0
@@ -159,7 +158,7 @@ def mirrored_substep(fresh, data, index, anchor_z, anchor_v, x, v, settle_speed,
     vn[:] = vr
     if status != DONE:
         return status, settling, passes, converged, first, unsettled, 0.0, 0.0, (False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    bm.scatter(data, index, xn, vn)
+    bm.scatter(memory, slots, xn, vn)
     tension_a, tension_b = end_tensions(xn, lam, rest, stiffness, h, compliant)
     summary = mk.state_summary(xn.view(np.float64), vn.view(np.float64))
     return status, settling, passes, converged, first, unsettled, tension_a, tension_b, summary

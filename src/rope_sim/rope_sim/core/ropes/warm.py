@@ -43,13 +43,13 @@ def _chain_projection() -> None:
         substep_kernels.end_tensions(z, np.zeros(3), np.full(3, 0.7), 2e4, 1 / 240, compliant)
     movable = np.array([False, True, True, True])
     blocks = np.array([[0.4], [-0.6], [0.6], [-0.4]])
-    fresh, rows, index = np.zeros((3, 4)), np.zeros((4, 4)), np.array([3, 2, 1, 0], dtype=np.intp)  # (BodyMirror's)
+    memory, slots = np.zeros(80), np.array([-1, 0, 25, 50], dtype=np.int64)  # (BodyMirror's)
     for damped in (True, False):
         substep_kernels.chain_substep(z, z * 0.1, z * 0.0, 1 / 240, w, np.full(3, 0.7), np.full(3, 1e-3),
                                       np.zeros(3), 3, 1e-9, 0.0, 2, chain_solver.REAIM_MAX_PASSES, damped, m, z,
                                       np.full(4, 0.05), movable, blocks, np.zeros(1, dtype=np.int64),
                                       np.array([-9.0, 9.0, -9.0, 9.0]), np.full(3, 0.01), damped, 3, 12, 4)
-        substep_kernels.mirrored_substep(fresh, rows, index, 0j, 0j, np.empty_like(z), np.empty_like(z), 0.1, 1e-9,
+        substep_kernels.mirrored_substep(memory, slots, 0j, 0j, np.empty_like(z), np.empty_like(z), 0.1, 1e-9,
                                          np.empty_like(z), np.empty_like(z), z * 0.0, 1 / 240, w, np.full(3, 0.7),
                                          np.full(3, 1e-3), np.zeros(3), 3, 1e-9, 2, chain_solver.REAIM_MAX_PASSES,
                                          damped, z, np.full(4, 0.05), movable, blocks, np.zeros(1, dtype=np.int64),
@@ -64,10 +64,10 @@ def _chain_motion() -> None:
         chain_solver.projected_velocities(z * 0.1, z, z * 0.99, w, 1 / 240, b_h)
     chain_solver.restore_swing(z, z, z * 0.01j, np.array([0.0, 0.01, 0.01, 5.0]), 1 / 240)
     chain_solver.states_close(z, z, z, z, 1e-9, 1e-9)
-    fresh, rows, index = np.zeros((2, 4)), np.zeros((3, 4)), np.array([2, 1, 0], dtype=np.intp)  # (BodyMirror's)
+    memory, slots = np.zeros(50), np.array([-1, 0, 25], dtype=np.int64)  # (BodyMirror's)
     x, v = np.empty(3, dtype=np.complex128), np.empty(3, dtype=np.complex128)
-    body_mirror.gather(fresh, rows, index, 0j, 0j, x, v)
-    body_mirror.scatter(rows, index, x, v)
+    body_mirror.gather(memory, slots, 0j, 0j, x, v)
+    body_mirror.scatter(memory, slots, x, v)
     chain_solver.state_summary(z, z)
     holds(np.complex128(0.1 + 0.2j), 1.0, 5.0)
 
