@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..jit import kernel
-from .linalg_kernels import band_ldl_solve, max_abs, spd_tridiag_solve
+from .linalg_kernels import array_max, band_ldl_solve, copy_into, max_abs, spd_tridiag_solve
 
 _NO_BEND = 1e250  # 1/(geometric stiffness) of a segment without tension: no transverse coupling
 
@@ -76,11 +76,13 @@ def gauss_newton(z_pred, w, rest, alpha_t, lam, iterations, tol, exact, gn_passe
     z = z_pred.copy()
     if exact != 0.0:
         return z, kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, 0, exact)
-    diag = w[:-1] + w[1:] + alpha_t
+    diag, target = np.empty(n), np.empty(n)  # (loops, not array expressions: each of those compiles for itself)
     compliant = False
     for s in range(n):
+        diag[s] = w[s] + w[s + 1] + alpha_t[s]
         compliant = compliant or alpha_t[s] != 0.0
-    target = rest + alpha_t * lam if compliant else rest.copy()
+    for s in range(n):
+        target[s] = rest[s] + alpha_t[s] * lam[s] if compliant else rest[s]
     reaims = 1
     switch = min(gn_passes, max(2, iterations // 2))
     tol2 = tol * tol
@@ -93,7 +95,7 @@ def gauss_newton(z_pred, w, rest, alpha_t, lam, iterations, tol, exact, gn_passe
                 return z, passes
             # re-aim: the whole multiplier from the prediction along the final directions
             reaims -= 1
-            z[:] = z_pred
+            copy_into(z, z_pred)
             move_nodes(z, w, nx, ny, lam)
             ss = length_residual(z, target, length, nx, ny, r)
             if ss < tol2:
@@ -102,7 +104,7 @@ def gauss_newton(z_pred, w, rest, alpha_t, lam, iterations, tol, exact, gn_passe
             return z, kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations - passes, tol, passes, 0.0)
         for s in range(n - 1):
             off[s] = (nx[s] * nx[s + 1] + ny[s] * ny[s + 1]) * -w[s + 1]
-        dd[:] = diag
+        copy_into(dd, diag)
         if spd_tridiag_solve(dd, off, r, dlam) != 0:  # not positive definite: be safe
             for s in range(n):
                 dlam[s] = r[s] / diag[s]
@@ -187,7 +189,7 @@ def kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, statio
     zc, lc = np.empty(m2), np.empty(n)
     ab, rhs, sol, dz = np.empty((4, 2 * n)), np.empty(2 * n), np.empty(2 * n), np.empty(m2)
     size = kkt_residual(z, z_pred, lam, w, rest, alpha_t, length, nx, ny, g, r)
-    wmax = w.max()
+    wmax = array_max(w)
     for k in range(iterations):
         if max_abs(r, 0, n, 1) < tol:
             if stationary == 0.0:
@@ -202,7 +204,7 @@ def kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, statio
         info = 0
         for clamp in (False, True):
             kkt_matrix(ab, w, alpha_t, lam, length, nx, ny, clamp)
-            sol[:] = rhs
+            copy_into(sol, rhs)
             info = band_ldl_solve(ab, sol)
             if info == 0:
                 break
@@ -234,8 +236,8 @@ def kkt_newton(z, z_pred, w, rest, alpha_t, lam, iterations, tol, passes, statio
             step *= 0.5
         if not accepted:  # stop at the best iterate so far (chain_solver._kkt_newton)
             return passes + iterations
-        z[:] = zc
-        lam[:] = lc
+        copy_into(z, zc)
+        copy_into(lam, lc)
         length, tl = tl, length
         nx, tnx = tnx, nx
         ny, tny = tny, ny

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..jit import kernel
 from .chain_kernels import directions, move_nodes
-from .linalg_kernels import spd_tridiag_solve
+from .linalg_kernels import copy_into, spd_tridiag_solve
 
 
 @kernel
@@ -34,7 +34,7 @@ def damp_into(v, z, w, b_h):
         diag[s] = w[s] + w[s + 1] + 1.0 / b_h[s]
         if s < n - 1:
             off[s] = -w[s + 1] * (nx[s] * nx[s + 1] + ny[s] * ny[s + 1])
-    dd[:] = diag
+    copy_into(dd, diag)
     if n == 1:
         mu[0] = u[0] / diag[0]
     elif spd_tridiag_solve(dd, off, u, mu) != 0:

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..jit import kernel
 from .chain_kernels import add_multipliers, directions, move_nodes
-from .linalg_kernels import max_abs, spd_tridiag_solve, tridiag_solve
+from .linalg_kernels import copy_into, max_abs, spd_tridiag_solve, tridiag_solve
 
 
 @kernel
@@ -49,7 +49,7 @@ def closest(z_in, w, rest, alpha_t, lam, iterations, tol, unilateral, active):
                 off[s] = -w[s + 1] * (nx[s] * nx[s + 1] + ny[s] * ny[s + 1]) if both else 0.0
         if max_abs(r, 0, n, 1) < tol:
             return z, passes
-        dd[:] = diag
+        copy_into(dd, diag)
         if n == 1:
             dlam[0] = r[0] / diag[0]
         elif spd_tridiag_solve(dd, off, r, dlam) != 0:  # not positive definite: be safe
@@ -120,7 +120,7 @@ def project(z, z_start, w, rest, alpha_t, lam, iterations, tol, unilateral, min_
     zs, passes, status = shake(z, z_start, w, rest, alpha_t, lam, min(iterations, shake_passes), tol,
                                unilateral, min_cos, stall, active)
     if status < 0:
-        lam[:] = lam0
+        copy_into(lam, lam0)
         return closest(z, w, rest, alpha_t, lam, iterations, tol, unilateral, active)
     if status == 1 or passes >= iterations:
         return zs, passes

@@ -23,6 +23,7 @@ from . import body_mirror as bm
 from . import chain_kernels as ck
 from . import contact
 from . import motion_kernels as mk
+from .linalg_kernels import copy_into
 
 DONE = 0  # the substep is finished: positions and velocities returned
 RAW = 1  # only the first projection ran: the caller finishes the substep
@@ -61,7 +62,7 @@ def contact_rounds(xr, w, rest, alpha_t, lam, iterations, tol, exact, reaim_max,
             x3, p3 = ck.gauss_newton(xn, w, rest, alpha_t, lam2, iterations, tol, 0.0, other, reaim_max)
             if p3 < iterations or lengths_within(x3, rest, alpha_t, lam2, tol):
                 x2, p2, conv = x3, p3, True
-                lam_w[:] = lam2
+                copy_into(lam_w, lam2)
         passes, converged = p2, conv
         unsettled = unsettled or not conv
         count, lo_x, hi_x, lo_y, hi_y = mk.movable_bounds(x2, movable)
@@ -120,7 +121,7 @@ def chain_substep(x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, sha
                         other_share, rad, movable, blocks, idx, box)
                     if status == RAW:
                         return RAW, xn.view(np.complex128), v, first, True, first, False
-                    lam[:] = lam_c
+                    copy_into(lam, lam_c)
                     xr = xc
     vn = mk.projected_velocities(vf, xr, xp, w, h, b_h, damped)
     return DONE, xr.view(np.complex128), vn.view(np.complex128), passes, converged, first, unsettled
@@ -154,8 +155,9 @@ def mirrored_substep(memory, slots, anchor_z, anchor_v, x, v, settle_speed, sett
     status, xr, vr, passes, converged, first, unsettled = chain_substep(
         x, v, g, h, w, rest, alpha_t, lam, iterations, tol, exact, share, reaim_max, restore, m, start, rad,
         movable, blocks, idx, box, b_h, damped, rounds, later_share, other_share)
-    xn[:] = xr
-    vn[:] = vr
+    for i in range(xn.shape[0]):  # (a loop: copy_into is compiled for float arrays, by other jobs too)
+        xn[i] = xr[i]
+        vn[i] = vr[i]
     if status != DONE:
         return status, settling, passes, converged, first, unsettled, 0.0, 0.0, (False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     bm.scatter(memory, slots, xn, vn)
