@@ -4,11 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pymunk
 import pytest
-from test_objects import box_level, crate
 
 from rope_sim.core.ropes import body_mirror
 from rope_sim.core.ropes.body_mirror import BodyMirror
-from rope_sim.core.world import World
 
 
 def _space_with_bodies(count: int) -> tuple[pymunk.Space, list[pymunk.Body]]:
@@ -64,21 +62,3 @@ def test_a_body_whose_centre_of_gravity_is_not_its_origin_is_refused():
     b.center_of_gravity = (0.1, 0.0)
     with pytest.raises(ValueError, match="centre of gravity"):
         BodyMirror().choose([pymunk.Body(1.0, 1.0), b])
-
-
-@pytest.mark.parametrize("kind", ["spring", "rigid"])
-def test_a_chain_wakes_a_sleeping_crate_and_sleep_counts_from_zero_once_it_goes(kind):
-    world = World(box_level([crate(x=16.0, y=1.25)]), {"rope.type": kind}, avatar_start=(10.0, 1.0))
-    box = world.objects.boxes[0][0]
-    world.step(90)
-    assert box.is_sleeping and world.avatar.body.is_sleeping
-    assert world.attach((10.0, 29.5)).ok
-    world.step()
-    assert not box.is_sleeping and not world.avatar.body.is_sleeping  # nothing sleeps while a rope exists
-    world.step(60)
-    assert world.release()
-    frames = 0
-    while not box.is_sleeping and frames < 120:
-        world.step()
-        frames += 1
-    assert frames == 30  # pymunk's 0.5 s of rest at 60 Hz, counted from the release

@@ -240,6 +240,24 @@ def test_reeling_under_a_gliding_platform_pulls_as_under_the_ceiling():
     np.testing.assert_allclose(carried, still, rtol=1e-6)
 
 
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+def test_a_chain_wakes_a_sleeping_crate_and_sleep_counts_from_zero_once_it_goes(kind):
+    world = World(box_level([crate(x=16.0, y=1.25)]), {"rope.type": kind}, avatar_start=(10.0, 1.0))
+    box = world.objects.boxes[0][0]
+    world.step(90)
+    assert box.is_sleeping and world.avatar.body.is_sleeping
+    assert world.attach((10.0, 29.5)).ok
+    world.step()
+    assert not box.is_sleeping and not world.avatar.body.is_sleeping  # nothing sleeps while a rope exists
+    world.step(60)
+    assert world.release()
+    frames = 0
+    while not box.is_sleeping and frames < 120:
+        world.step()
+        frames += 1
+    assert frames == 30  # pymunk's 0.5 s of rest at 60 Hz, counted from the release
+
+
 def test_platform_carries_the_avatar():
     plat = LevelObject("p", "platform", 10.0, 3.0, 3.0, 0.3, {"dx": 5.0, "speed": 1.0})
     world = World(box_level([plat], spawn=(10.0, 3.5)))
