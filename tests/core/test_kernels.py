@@ -19,6 +19,7 @@ import pytest
 
 from rope_sim import scenes
 from rope_sim.core import jit
+from rope_sim.core.ropes import body_mirror
 from rope_sim.core.ropes import chain_kernels as ck
 from rope_sim.core.ropes import contact
 from rope_sim.core.ropes import elastic_kernels as ek
@@ -38,13 +39,22 @@ def _copy(x):
     return x.copy() if isinstance(x, np.ndarray) else x
 
 
-def _record(monkeypatch, module, name, calls, every=11, limit=40):
+def _bodies_only(args):
+    """mirrored_substep's arguments with its (memory, slots) cut down to the chosen bodies' words:
+    the mirror's view spans the heap between them, which can be megabytes."""
+    memory, slots = args[0], args[1]
+    words = body_mirror.WORDS
+    compact = np.concatenate([memory[s:s + words] for s in slots[1:]])
+    return (compact, np.concatenate(([-1], np.arange(len(slots) - 1) * words)).astype(np.int64)) + args[2:]
+
+
+def _record(monkeypatch, module, name, calls, every=11, limit=40, prepare=lambda args: args):
     fn = getattr(module, name)
     seen = [0]
 
     def recorder(*args):
         if seen[0] % every == 0 and len(calls) < limit:
-            calls.append(tuple(_copy(a) for a in args))
+            calls.append(tuple(_copy(a) for a in prepare(args)))
         seen[0] += 1
         return fn(*args)
 
@@ -81,7 +91,7 @@ def recorded():
     # The chain rope's substep runs as one kernel calling the others; its own source run as Python
     # calls them through their modules, so the recorders below see their inputs too.
     mp.setattr(stk, "mirrored_substep", jit.python_version(stk.mirrored_substep))
-    _record(mp, stk, "mirrored_substep", calls["mirrored_substep"])
+    _record(mp, stk, "mirrored_substep", calls["mirrored_substep"], prepare=_bodies_only)
     mp.setattr(stk, "chain_substep", jit.python_version(stk.chain_substep))
     _record(mp, stk, "chain_substep", calls["chain_substep"])
     _record(mp, stk, "contact_rounds", calls["contact_rounds"], every=3)  # (a chain over a peg)

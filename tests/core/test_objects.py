@@ -240,22 +240,60 @@ def test_reeling_under_a_gliding_platform_pulls_as_under_the_ceiling():
     np.testing.assert_allclose(carried, still, rtol=1e-6)
 
 
+def _frames_until_asleep(world, body, most=300) -> int:
+    frames = 0
+    while not body.is_sleeping and frames < most:
+        world.step()
+        frames += 1
+    return frames
+
+
 @pytest.mark.parametrize("kind", ["spring", "rigid"])
-def test_a_chain_wakes_a_sleeping_crate_and_sleep_counts_from_zero_once_it_goes(kind):
-    world = World(box_level([crate(x=16.0, y=1.25)]), {"rope.type": kind}, avatar_start=(10.0, 1.0))
+@pytest.mark.parametrize("when", ["asleep", "idle"])
+def test_a_chain_wakes_the_space_and_sleep_counts_from_zero_once_it_goes(kind, when):
+    # attached once the crate sleeps, or while it is still awake but has been idle for 0.3 s
+    params = {"rope.type": kind}
+    probe = World(box_level([crate(x=16.0, y=1.25)]), params, avatar_start=(10.0, 1.0))
+    asleep_at = _frames_until_asleep(probe, probe.objects.boxes[0][0])
+    world = World(box_level([crate(x=16.0, y=1.25)]), params, avatar_start=(10.0, 1.0))
     box = world.objects.boxes[0][0]
-    world.step(90)
-    assert box.is_sleeping and world.avatar.body.is_sleeping
+    world.step(asleep_at + 10 if when == "asleep" else asleep_at - 18)
+    assert box.is_sleeping == (when == "asleep")
     assert world.attach((10.0, 29.5)).ok
     world.step()
     assert not box.is_sleeping and not world.avatar.body.is_sleeping  # nothing sleeps while a rope exists
     world.step(60)
     assert world.release()
-    frames = 0
-    while not box.is_sleeping and frames < 120:
-        world.step()
-        frames += 1
-    assert frames == 30  # pymunk's 0.5 s of rest at 60 Hz, counted from the release
+    assert _frames_until_asleep(world, box) == 30  # pymunk's 0.5 s of rest at 60 Hz, counted from the release
+
+
+def test_an_explicit_spring_chain_wakes_the_space_before_its_first_forces():
+    # (the explicit force law writes the bodies before pymunk steps them, in pre_substep)
+    world = World(box_level([crate(x=16.0, y=1.25)]), {"rope.type": "spring", "rope.spring_method": "explicit"},
+                  avatar_start=(10.0, 1.0))
+    box = world.objects.boxes[0][0]
+    _frames_until_asleep(world, box)
+    assert box.is_sleeping
+    assert world.attach((10.0, 29.5)).ok
+    world.rope.pre_substep(world.dt / world.params["physics.substeps"])
+    assert not box.is_sleeping
+
+
+@pytest.mark.parametrize("kind", ["spring", "rigid"])
+def test_sleeping_crates_stay_where_they_rest_when_a_chain_attaches_far_away(kind):
+    # (pymunk's batch writes once woke sleeping bodies while iterating the space's bodies, and
+    # handed some of them another body's row: a crate of the stack jumped onto another)
+    level = box_level([crate("a", 16.0, 1.25), crate("b", 20.0, 3.0), crate("c", 24.0, 6.0),
+                       crate("s1", 30.0, 0.76), crate("s2", 30.0, 1.27), crate("s3", 30.0, 1.78)])
+    world = World(level, {"rope.type": kind}, avatar_start=(10.0, 1.0))
+    world.step(240)
+    boxes = [b for b, _, _ in world.objects.boxes]
+    assert all(b.is_sleeping for b in boxes)
+    before = np.array([tuple(b.position) for b in boxes])
+    assert world.attach((10.0, 29.5)).ok
+    world.step(10)
+    after = np.array([tuple(b.position) for b in boxes])
+    assert np.abs(after - before).max() < 1e-3
 
 
 def test_platform_carries_the_avatar():

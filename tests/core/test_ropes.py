@@ -377,7 +377,7 @@ def test_a_hard_run_hands_over_to_full_newton_sooner(monkeypatch):
             calls["passes"] += out[3]
             return out
 
-        def counted_mirrored(*a):  # (the same, gathering from pymunk's rows itself)
+        def counted_mirrored(*a):  # (the same, reading the bodies' state itself)
             out = orig_mirrored(*a)
             calls["gn"] += 1
             calls["passes"] += out[2]

@@ -28,26 +28,33 @@ COG_X, COG_Y = 6, 7
 P_X, P_Y = 8, 9
 V_X, V_Y = 10, 11
 T_X, T_Y = 21, 22  # the transform's translation: what cpBodyGetPosition returns
-_WORDS = 23  # the words a mirror reads or writes of each body
+WORDS = 23  # the words of each body a mirror reads or writes (up to the transform's)
 
 
 def _words(body: pymunk.Body) -> np.ndarray:
-    """A float64 view of the first _WORDS words of ``body``'s cpBody."""
-    return np.frombuffer(ffi.buffer(ffi.cast("char *", body._body), 8 * _WORDS), dtype=np.float64)
+    """A float64 view of the first WORDS words of ``body``'s cpBody."""
+    return np.frombuffer(ffi.buffer(ffi.cast("char *", body._body), 8 * WORDS), dtype=np.float64)
 
 
 def check_layout() -> None:
-    """Raise ImportError unless a body's fields sit where this module reads and writes them: the
-    values pymunk's setters store are found there, and what is written there is what its getters
-    return."""
+    """Raise ImportError unless a body's fields sit where this module reads and writes them: what
+    pymunk's setters store is found there (an offset centre of gravity tells the position from the
+    transform's translation), and Chipmunk steps on from what is written there."""
     body = pymunk.Body(2.5, float("inf"))
+    body.center_of_gravity = (0.125, -0.25)
     body.position, body.velocity = (0.375, -1.25), (3.5, -0.625)
     w = _words(body)
     stored = (w[COG_X], w[COG_Y], w[P_X], w[P_Y], w[T_X], w[T_Y], w[V_X], w[V_Y])
+    space = pymunk.Space()  # (no gravity, no damping: a step moves a body by v·dt)
+    moved = pymunk.Body(2.5, float("inf"))
+    space.add(moved)
+    w = _words(moved)
     w[P_X], w[P_Y], w[T_X], w[T_Y], w[V_X], w[V_Y] = 7.25, -8.5, 7.25, -8.5, -9.75, 10.125
-    p, v = lib.cpBodyGetPosition(body._body), lib.cpBodyGetVelocity(body._body)
-    if stored != (0.0, 0.0, 0.375, -1.25, 0.375, -1.25, 3.5, -0.625) or (p.x, p.y, v.x, v.y) != (7.25, -8.5, -9.75,
-                                                                                                  10.125):
+    v = lib.cpBodyGetVelocity(moved._body)
+    space.step(0.5)
+    p = lib.cpBodyGetPosition(moved._body)
+    if (stored != (0.125, -0.25, 0.5, -1.5, 0.375, -1.25, 3.5, -0.625)
+            or (v.x, v.y, p.x, p.y) != (-9.75, 10.125, 7.25 - 9.75 * 0.5, -8.5 + 10.125 * 0.5)):
         raise ImportError(f"pymunk {pymunk.version}: its bodies are not laid out as Chipmunk 7's cpBody, which the "
                           "chain ropes read in place (body_mirror.py); install the pymunk of requirements.txt")
 
@@ -73,12 +80,14 @@ class BodyMirror:
 
     def choose(self, bodies: list[pymunk.Body]) -> None:
         addresses = [int(ffi.cast("uintptr_t", b._body)) for b in bodies]
+        if any(a % 8 for a in addresses):  # (malloc's alignment: the slots count float64 words)
+            raise ValueError("BodyMirror: a body's struct is not aligned to 8 bytes")
         for b in bodies:
             w = _words(b)
             if w[COG_X] != 0.0 or w[COG_Y] != 0.0:
                 raise ValueError("BodyMirror: a body's centre of gravity is not at its origin")
         base = min(addresses)
-        span = max(addresses) - base + 8 * _WORDS
+        span = max(addresses) - base + 8 * WORDS
         self.memory = np.frombuffer(ffi.buffer(ffi.cast("char *", base), span), dtype=np.float64)
         self.slots = np.array([-1] + [(a - base) // 8 for a in addresses], dtype=np.int64)
         self._bodies = list(bodies)

@@ -4,8 +4,8 @@ The interior points are pymunk bodies with circle shapes, so pymunk integrates
 gravity and resolves their contacts with blocks and level objects; after each
 substep the chain's lengths are projected exactly (chain_solver.project) and
 the velocities follow the corrected positions (position-based dynamics). The
-state crosses between pymunk and numpy in one batch call each way per substep
-(body_mirror.py).
+state is read and written in place in the bodies' Chipmunk structs, once each way
+per substep (body_mirror.py).
 
 Spring rope: compliant segments, compliance = l / EA per segment (XPBD), plus
 implicit axial damping; or the prototype's explicit force law as reference.
@@ -221,7 +221,7 @@ class ChainRope(Rope):
         gravity = space_gravity(self.ctx.space)
         done = None
         if grip == 0.0 and self.rest_memo.empty and not self._dynamic_anchor and len(self.rest) > 1:
-            # the common substep, in one compiled call from pymunk's rows to pymunk's rows
+            # the common substep, in one compiled call from the bodies' state to the bodies' state
             raw = self._mirrored_substep(h, gravity)
             if raw is None:
                 return
@@ -269,7 +269,7 @@ class ChainRope(Rope):
                     xn, lam, w = xh, lh, held
             damped = self.compliant and self._damping > 0.0
             v = chain_solver.projected_velocities(v, xn, xp, w, h, self._damping_h(h) if damped else None)
-        self._scatter(xn, v)  # (writes every body pymunk has: the anchor's body after it)
+        self._scatter(xn, v)  # (the chain's bodies; a dynamic anchor's body after it)
         if self._dynamic_anchor:
             self._push_anchor(x[0], v_in0, xn[0], v[0], w0, h)
         # compliant: T = EA·strain of the end segments, from the final geometry: the multipliers

@@ -129,16 +129,17 @@ def band_ldl_solve(ab, b):
 
 @kernel
 def copy_into(dst, src):
-    """``dst[:] = src`` for equal 1-D arrays, as a loop: numba's slice assignment compiles its
-    broadcasting and its error messages, seconds of a first start for each process that compiles it."""
+    """``dst[:] = src`` for 1-D arrays of one length (unchecked: the kernels run without bounds
+    checks), as a loop: numba's slice assignment compiles its broadcasting and its error messages,
+    seconds of a first start for each process that compiles it."""
     for i in range(src.shape[0]):
         dst[i] = src[i]
 
 
 @kernel
 def array_max(a):
-    """``a.max()`` of a non-empty 1-D array, NaN if any element is NaN (numba's own takes most of a
-    second to compile)."""
+    """``a.max()`` of a non-empty 1-D array (unchecked), NaN if any element is NaN (numba's own takes
+    most of a second to compile)."""
     m = a[0]
     for i in range(a.shape[0]):
         v = a[i]
