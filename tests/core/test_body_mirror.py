@@ -62,3 +62,26 @@ def test_a_body_whose_centre_of_gravity_is_not_its_origin_is_refused():
     b.center_of_gravity = (0.1, 0.0)
     with pytest.raises(ValueError, match="centre of gravity"):
         BodyMirror().choose([pymunk.Body(1.0, 1.0), b])
+
+
+def test_bodies_made_in_another_thread_are_read_and_written_too():
+    # (another thread's bodies come from another malloc arena, terabytes away: the view spans it)
+    import threading
+
+    here = pymunk.Body(1.0, float("inf"))
+    there: list[pymunk.Body] = []
+    maker = threading.Thread(target=lambda: there.extend(pymunk.Body(1.0, float("inf")) for _ in range(3)))
+    maker.start()
+    maker.join()
+    chosen = there + [here]
+    for i, b in enumerate(chosen):
+        b.position, b.velocity = (i + 0.5, -i), (2.0 * i, 0.25)
+    mirror = BodyMirror()
+    mirror.choose(chosen)
+    x, v = mirror.read(0j, 0j)
+    assert x[1:].tolist() == [complex(*b.position) for b in chosen]
+    assert v[1:].tolist() == [complex(*b.velocity) for b in chosen]
+    z = np.array([0j, 1 + 1j, 2 + 2j, 3 + 3j, 4 - 4j])
+    mirror.write(z, -z)
+    assert [complex(*b.position) for b in chosen] == z[1:].tolist()
+    assert [complex(*b.velocity) for b in chosen] == (-z[1:]).tolist()
