@@ -211,6 +211,15 @@ def test_fire_with_nothing_to_hit():
     assert res.message() == "rejected: nothing hit"
 
 
+def _owned(world) -> dict:
+    """The space's counts, with the shapes a chain's gate holds out of the space (shape_gate.py)."""
+    c = world.counts()
+    rope = world.rope
+    if rope is not None and hasattr(rope, "gate"):
+        c["shapes"] += len(rope.shapes) - rope.gate.count_in()
+    return c
+
+
 def test_fire_replaces_the_rope_and_release_restores_counts():
     world = World(box_level(), avatar_start=(10.0, 6.0))
     baseline = world.counts()
@@ -219,11 +228,12 @@ def test_fire_replaces_the_rope_and_release_restores_counts():
     world.set_input(0, 0)  # holding up would reel out
     with_rope = world.counts()
     world.step(30)
+    assert world.counts()["shapes"] < with_rope["shapes"]  # the points far from the blocks hold no shape
     world.set_input(0, 1)
     assert world.fire().ok  # replace
     world.set_input(0, 0)
     world.step(30)
-    assert world.counts() == with_rope
+    assert _owned(world) == with_rope
     assert world.release()
     assert world.counts() == baseline
     assert not world.release()

@@ -260,7 +260,7 @@ class World:
         ctx = RopeContext(space=self.space, avatar=self.avatar.body, params=lambda: self._params,
                           corners=self.corners if kind == "straight" else None, blocks=self.block_set,
                           emit=self._emit, bounds=self.bounds, grip=self.avatar.grip,
-                          objects=self.objects)
+                          objects=self.objects, partners=self._partner_shapes())
         self.avatar.body.activate()
         if anchor.body.body_type == pymunk.Body.DYNAMIC:
             anchor.body.activate()  # a sleeping crate must feel the rope
@@ -268,6 +268,12 @@ class World:
         self._update_sleep()
         a = anchor.world()
         self._emit("rope_attached", type=kind, anchor=[float(a[0]), float(a[1])], length=float(length))
+
+    def _partner_shapes(self) -> int:
+        """The shapes of the space that the block set and the objects stand for, and the avatar's:
+        a chain rope's points can hit no other (RopeContext.partners)."""
+        objects = len(self.objects.shapes) if self.objects is not None else 0
+        return len(self.level_shapes) + objects + len(self.avatar.body.shapes)
 
     def release(self) -> bool:
         """Let go of the rope; the avatar keeps its momentum. False when there was none."""

@@ -3,6 +3,7 @@
 base.py          the interface, RopeContext (what the world hands a rope), RopeOptions, reeling
 chain.py         the spring and rigid ropes: point masses projected by chain_solver.py
 body_mirror.py   the chain's state exchange with pymunk
+shape_gate.py    only the chain's points near a block or an object keep a collision shape in the space
 chain_solver.py  the chain's length projection, damping and swing restoration (calls the kernels)
 chain_kernels.py, shake_kernels.py, motion_kernels.py, linalg_kernels.py
                  the compiled kernels (core/jit.py): projections, SHAKE, velocities, banded solves

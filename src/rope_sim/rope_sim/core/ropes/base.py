@@ -92,6 +92,9 @@ class RopeOptions:
     common_kernel: bool = True
     # straight: a taut rope in the air integrated (elastic_kernels.py; False: projected every substep)
     free_flight: bool = True
+    # chain: only the points near a block or an object keep a collision shape in the space
+    # (shape_gate.py; False: every point's shape stays in)
+    gate_shapes: bool = True
 
 
 @dataclass
@@ -107,6 +110,9 @@ class RopeContext:
     bounds: tuple[float, float, float, float] = (-1e9, -1e9, 1e9, 1e9)  # x0, y0, x1, y1
     grip: Callable[[], float] = lambda: 0.0  # N the avatar's feet hold sideways now (0: airborne)
     objects: LevelObjects | None = None  # the level's objects (the straight rope wraps their moving boxes)
+    # how many shapes other than the rope's the space holds that ``blocks`` and ``objects`` stand for
+    # (the level's, the objects', the avatar's); None: unknown (a chain keeps all its shapes in)
+    partners: int | None = None
     options: RopeOptions = field(default_factory=RopeOptions)
 
 

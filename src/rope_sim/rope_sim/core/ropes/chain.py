@@ -30,6 +30,7 @@ from .base import ROPE_FILTER, Anchor, Rope, RopeContext
 from .body_io import get_mass
 from .body_mirror import BodyMirror, space_gravity, wake_all
 from .rest import RestMemo
+from .shape_gate import ShapeGate
 from .coupling import apply_correction, is_dynamic, point_inverse_mass
 from .grip import holds
 
@@ -92,6 +93,7 @@ class ChainRope(Rope):
         for i in range(1, n):
             f = i / n
             self._add_node(len(self.bodies), a + f * (b - a), va + f * (vb - va))
+        self.gate = ShapeGate(len(self.bodies), ctx.partners)
         self.mirror = BodyMirror()
         self._woken = False  # whether the first substep woke the space (_wake)
         self._static_anchor = complex(a[0], a[1]) if anchor.is_static else None
@@ -130,10 +132,15 @@ class ChainRope(Rope):
         self.ctx.space.add(body, shape)
         self.bodies.insert(index, body)
         self.shapes.insert(index, shape)
+        gate = getattr(self, "gate", None)  # (None while __init__ adds the first points)
+        if gate is not None:
+            gate.insert(index)
 
     def _remove_node(self, index: int) -> None:
         body, shape = self.bodies.pop(index), self.shapes.pop(index)
-        self.ctx.space.remove(shape, body)
+        if self.gate.pop(index):
+            self.ctx.space.remove(shape)
+        self.ctx.space.remove(body)
 
     def _rechoose(self) -> None:
         self.mirror.choose(self.bodies + [self.ctx.avatar])
@@ -507,6 +514,18 @@ class ChainRope(Rope):
         weight = mass * abs(self.ctx.space.gravity[1])
         return holds(pull, grip, weight)
 
+    def post_frame(self, dt: float) -> None:
+        """The shape gate (shape_gate.py): only the points near a block or an object keep their
+        collision shape in the space for the next frame."""
+        gate = self.gate
+        if gate.open:
+            return
+        if not self.ctx.options.gate_shapes:
+            gate.open_up(self.ctx.space, self.shapes)
+            return
+        gate.update(self.ctx.space, self.shapes, self._x, self._summary(), dt, self.radius, self.ctx.blocks,
+                    self.ctx.objects)
+
     def substeps_needed(self, dt: float) -> int:
         """Enough substeps that no point moves more than MAX_SPACINGS_PER_SUBSTEP spacings in one:
         past that the projection's start is so far from its answer that Newton stalls (a fast,
@@ -638,8 +657,10 @@ class ChainRope(Rope):
         return len(self.rest)
 
     def remove(self) -> None:
-        for shape, body in zip(self.shapes, self.bodies):
-            self.ctx.space.remove(shape, body)
+        for shape, body, inside in zip(self.shapes, self.bodies, self.gate.inside):
+            if inside:
+                self.ctx.space.remove(shape)
+            self.ctx.space.remove(body)
         self.bodies.clear()
         self.shapes.clear()
 

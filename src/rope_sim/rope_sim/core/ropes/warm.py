@@ -24,7 +24,8 @@ from typing import Callable
 import numpy as np
 
 from .. import jit
-from . import body_mirror, chain_solver, contact, elastic_kernels, projection, straight_kernels, substep_kernels
+from . import (body_mirror, chain_solver, contact, elastic_kernels, projection, shape_gate, straight_kernels,
+               substep_kernels)
 from .contact import BlockSet
 from .grip import holds
 
@@ -69,6 +70,8 @@ def _chain_motion() -> None:
     body_mirror.gather(memory, slots, 0j, 0j, x, v)
     body_mirror.scatter(memory, slots, x, v)
     chain_solver.state_summary(z, z)
+    shape_gate.gate_flips(z.view(np.float64), np.ones(2, dtype=bool), 0.5, 1.0, np.zeros((4, 1)),
+                          np.zeros(1, dtype=np.int64), np.zeros((1, 4)), np.zeros(2, dtype=np.int64))
     holds(np.complex128(0.1 + 0.2j), 1.0, 5.0)
 
     class _Block:  # a block the middle point sits in

@@ -1,0 +1,160 @@
+"""Only the chain's points near something they can hit keep a collision shape in the space.
+
+A rope point's circle collides with the level's blocks and the level's objects only (ROPE_FILTER),
+yet Chipmunk updates and re-indexes every shape in its broadphase every substep, whether or not
+anything is near it: at 200 links the points' shapes were about three quarters of ``space.step``
+(measured in docs/limits.md). Once a frame the gate measures each point's distance to the blocks
+and to the moving objects' boxes, and keeps its shape in the space only within a reach that the
+point and the objects cannot cross in a frame at their current speeds (with slack); a shape out of
+the space is added back before anything can touch it. A point far from everything collides with
+nothing either way, and its body, mass and motion do not depend on its shape, so the motion is
+the same as with every shape in (tests/core/test_shape_gate.py).
+
+The gate needs to know every shape a point could hit. ``RopeContext.partners`` counts the shapes
+the blocks and objects stand for; when the space holds any other shape (a user added one), the
+gate opens for good and every shape stays in.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+from pymunk._chipmunk_cffi import lib
+
+from ..jit import kernel
+
+REACH_SLACK = 0.25  # m of reach beyond what the speeds cover in a frame (a jerk, the contact slop)
+REACH_FRAMES = 2.0  # the frames of travel at the current speeds the reach covers
+REACH_OUT = 2.0  # a shape leaves the space beyond this many reaches (hysteresis: no flicker)
+
+
+@kernel
+def gate_flips(x, inside, reach_in, reach_out, rows, idx, boxes, flips):
+    """The points whose shape should enter or leave the space: point ``k + 1`` of the chain ``x``
+    (complex positions viewed as float pairs: the anchor first, the avatar last, neither gated)
+    has its shape in the space when ``inside[k]``; it enters when a block (``rows`` (4, n) x0, y0,
+    x1, y1, those at ``idx``) or a moving box (``boxes`` (m, 4) lo x, lo y, hi x, hi y) lies
+    within ``reach_in`` of it, and leaves when none lies within ``reach_out``. Writes the ``k``
+    to flip into ``flips`` and returns how many (a NaN distance keeps the shape in)."""
+    count = 0
+    r_in2, r_out2 = reach_in * reach_in, reach_out * reach_out
+    for k in range(inside.shape[0]):
+        px, py = x[2 * k + 2], x[2 * k + 3]
+        best = math.inf
+        for j in range(idx.shape[0]):
+            b = idx[j]
+            dx = max(rows[0, b] - px, px - rows[2, b], 0.0)
+            dy = max(rows[1, b] - py, py - rows[3, b], 0.0)
+            best = min(best, dx * dx + dy * dy)
+        for j in range(boxes.shape[0]):
+            dx = max(boxes[j, 0] - px, px - boxes[j, 2], 0.0)
+            dy = max(boxes[j, 1] - py, py - boxes[j, 3], 0.0)
+            best = min(best, dx * dx + dy * dy)
+        if px != px or py != py:  # (a NaN point: its shape stays in)
+            want = True
+        elif inside[k]:
+            want = best <= r_out2
+        else:
+            want = best <= r_in2
+        if want != inside[k]:
+            flips[count] = k
+            count += 1
+    return count
+
+
+_NO_BOXES = np.zeros((0, 4))
+_NO_ROWS = np.zeros((4, 0))
+_NO_INDEX = np.zeros(0, dtype=np.int64)
+
+
+class ShapeGate:
+    """Which of a chain's point shapes are in the space (``inside``, one per rope body)."""
+
+    def __init__(self, count: int, partners: int | None, enabled: bool = True):
+        self.inside = np.ones(count, dtype=bool)
+        self.partners = partners
+        self.open = not enabled or partners is None  # open: every shape stays in the space
+        self._flips = np.zeros(count, dtype=np.int64)
+        self._in = count
+
+    # --- the rope's points come and go (reeling) --------------------------------------
+    def insert(self, index: int) -> None:
+        """A new point at ``index``, its shape just added to the space."""
+        self.inside = np.insert(self.inside, index, True)
+        self._flips = np.zeros(len(self.inside), dtype=np.int64)
+        self._in += 1
+
+    def pop(self, index: int) -> bool:
+        """Forget point ``index``; returns whether its shape is in the space."""
+        was = bool(self.inside[index])
+        self.inside = np.delete(self.inside, index)
+        self._in -= was
+        self._flips = np.zeros(len(self.inside), dtype=np.int64)
+        return was
+
+    # --- once a frame ---------------------------------------------------------------------
+    def update(self, space: pymunk.Space, shapes: list, x: np.ndarray, summary: tuple, dt: float,
+               radius: float, blocks, objects) -> None:
+        """Add or remove the shapes of the points of ``x`` (complex, the whole chain) whose
+        distance to the blocks and objects crossed the reach this frame; ``summary`` is
+        motion_kernels.state_summary of the chain (finite, its box, length, the fastest point's
+        speed). With an unknown shape in the space the gate opens and every shape goes in."""
+        if self.open:
+            return
+        finite, lo_x, hi_x, lo_y, hi_y, _, speed = summary
+        # (pymunk's private dict and Chipmunk's getter: Space.shapes and .collision_slop cost more)
+        if not finite or len(space._shapes) != self.partners + self._in:
+            self.open_up(space, shapes)  # (a rope about to fault keeps every shape in, too)
+            return
+        boxes, fastest = _NO_BOXES, 0.0
+        if objects is not None and objects.boxes:
+            boxes, fastest = _moving_boxes(objects)
+        slop = lib.cpSpaceGetCollisionSlop(space._space)
+        reach = radius + 2.0 * slop + REACH_FRAMES * dt * (speed + fastest) + REACH_SLACK
+        if not math.isfinite(reach):
+            self.open_up(space, shapes)
+            return
+        far = REACH_OUT * reach
+        if blocks is None:
+            rows, idx = _NO_ROWS, _NO_INDEX
+        else:
+            rows, idx = blocks.rows, blocks.around(lo_x - far, lo_y - far, hi_x + far, hi_y + far)
+        flips = self._flips
+        n = gate_flips(x.view(np.float64), self.inside, reach, far, rows, idx, boxes, flips)
+        if n:
+            inside = self.inside
+            for k in flips[:n].tolist():
+                if inside[k]:
+                    space.remove(shapes[k])
+                    self._in -= 1
+                else:
+                    space.add(shapes[k])
+                    self._in += 1
+                inside[k] = not inside[k]
+
+    def count_in(self) -> int:
+        """How many of the points' shapes are in the space."""
+        return self._in
+
+    def open_up(self, space: pymunk.Space, shapes: list) -> None:
+        """Put every shape back in the space and keep them there."""
+        for k in np.flatnonzero(~self.inside):
+            space.add(shapes[k])
+        self.inside[:] = True
+        self._in = len(self.inside)
+        self.open = True
+
+
+def _moving_boxes(objects) -> tuple[np.ndarray, float]:
+    """The level's moving boxes (crates, platforms, levers) as (m, 4) lo x, lo y, hi x, hi y, each
+    the box round the circle its corners turn in; and the fastest corner's speed."""
+    out = np.empty((len(objects.boxes), 4))
+    fastest = 0.0
+    for j, (body, hw, hh) in enumerate(objects.boxes):
+        p, v = body.position, body.velocity
+        s = math.hypot(v.x, v.y) + math.hypot(hw, hh) * abs(body.angular_velocity)
+        r = math.hypot(hw, hh)
+        out[j] = (p.x - r, p.y - r, p.x + r, p.y + r)
+        fastest = max(fastest, s)
+    return out, fastest

@@ -1,0 +1,132 @@
+"""The chain's shape gate (core/ropes/shape_gate.py): the points far from every block and object
+keep no collision shape in the space, and nothing they could hit gets through.
+
+The reference is the same scene with the gate off (RopeOptions(gate_shapes=False): every point's
+shape in the space, as before the gate).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pymunk
+import pytest
+
+from rope_sim import scenes
+from rope_sim.core.ropes import RopeOptions
+from rope_sim.core.ropes.shape_gate import gate_flips
+from rope_sim.core.world import World
+
+from test_objects import box_level, crate
+
+CHAINS = ["spring", "rigid"]
+
+
+def _ungated(world: World) -> World:
+    world.rope.ctx.options = RopeOptions(gate_shapes=False)
+    return world
+
+
+def _consistent(world: World) -> None:
+    """The space holds the partners' shapes and exactly the rope shapes the gate says are in."""
+    rope = world.rope
+    inside = [s for s, k in zip(rope.shapes, rope.gate.inside) if k]
+    assert all(s in world.space.shapes for s in inside)
+    assert not any(s in world.space.shapes for s, k in zip(rope.shapes, rope.gate.inside) if not k)
+    assert len(world.space.shapes) == rope.gate.partners + len(inside)
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_a_swing_far_from_everything_moves_exactly_as_with_every_shape_in(kind):
+    params = {"rope.segment_length": 0.05}
+    gated = scenes.pendulum(kind, 10.0, 60.0, params)
+    full = _ungated(scenes.pendulum(kind, 10.0, 60.0, params))
+    n = len(gated.rope.shapes)
+    fewest = n
+    for _ in range(120):
+        gated.step()
+        full.step()
+        fewest = min(fewest, gated.rope.gate.count_in())
+        _consistent(gated)
+    assert fewest < n // 4  # most points swung far from the walls without a shape in the space
+    assert full.rope.gate.count_in() == n and full.rope.gate.open
+    assert np.array_equal(gated.rope.points(), full.rope.points())
+    assert np.array_equal(np.array(gated.avatar.body.velocity), np.array(full.avatar.body.velocity))
+
+
+def _crate_thrown_at_a_hanging_rope(kind: str, gate: bool) -> tuple[World, list[int]]:
+    world = World(box_level([crate(x=12.0, y=25.0, mass=2.0)], spawn=(20.0, 22.0)), {"rope.type": kind})
+    assert world.attach((20.0, 29.5)).ok
+    if not gate:
+        _ungated(world)
+    world.step(30)  # hanging still, every point far from the walls and from the crate
+    box = world.objects.bodies[0]
+    box.position = (12.0, 25.0)
+    box.velocity = (15.0, 0.0)  # it reaches the rope in about half a second
+    counts = []
+    for _ in range(60):
+        world.step()
+        counts.append(world.rope.gate.count_in())
+    return world, counts
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_a_crate_thrown_at_a_hanging_rope_hits_it_as_with_every_shape_in(kind):
+    gated, counts = _crate_thrown_at_a_hanging_rope(kind, gate=True)
+    full, _ = _crate_thrown_at_a_hanging_rope(kind, gate=False)
+    n = len(gated.rope.shapes)
+    assert counts[0] < n // 2  # before the crate came near, most shapes were out of the space
+    assert max(counts) > counts[0]  # the points in its way took theirs back before it arrived
+    box_g, box_f = gated.objects.bodies[0], full.objects.bodies[0]
+    assert box_f.velocity.x < 14.99  # the reference: the crate hit the rope's points and lost speed to them
+    assert np.allclose(np.array(box_g.position), np.array(box_f.position), atol=1e-6)
+    assert np.allclose(np.array(box_g.velocity), np.array(box_f.velocity), atol=1e-5)
+    assert np.allclose(gated.rope.points(), full.rope.points(), atol=1e-6)
+    _consistent(gated)
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_a_shape_the_gate_does_not_know_opens_it_for_good(kind):
+    world = scenes.pendulum(kind, 10.0, 60.0, {"rope.segment_length": 0.1})
+    world.step(20)
+    assert world.rope.gate.count_in() < len(world.rope.shapes)
+    wall = pymunk.Segment(world.space.static_body, (30.0, 2.0), (30.0, 20.0), 0.05)  # a user's own shape
+    world.space.add(wall)
+    world.step()
+    assert world.rope.gate.open
+    assert world.rope.gate.count_in() == len(world.rope.shapes)
+    assert all(s in world.space.shapes for s in world.rope.shapes)
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_reeling_in_and_out_with_shapes_held_out_keeps_the_space_consistent(kind):
+    world = scenes.hanging(kind, length=8.0, params={"rope.reel_speed": 3.0})
+    baseline = {"bodies": len(world.space.bodies) - len(world.rope.bodies),
+                "shapes": world.rope.gate.partners}
+    world.step(10)
+    assert world.rope.gate.count_in() < len(world.rope.shapes)
+    for move, frames in ((1, 60), (-1, 90)):  # out, then in past where it started
+        world.set_input(0, move)
+        for _ in range(frames):
+            world.step()
+            _consistent(world)
+    assert world.release()
+    assert len(world.space.bodies) == baseline["bodies"]
+    assert len(world.space.shapes) == baseline["shapes"]
+
+
+def test_gate_flips_takes_a_shape_in_within_reach_and_out_beyond_the_far_reach():
+    # points 1..3 of a chain at x = 1, 2, 3 (y = 0); one block [4, 5] x [-1, 1]; no moving box
+    x = np.array([0j, 1 + 0j, 2 + 0j, 3 + 0j, 9 + 0j]).view(np.float64)
+    rows = np.array([[4.0], [-1.0], [5.0], [1.0]])
+    idx = np.zeros(1, dtype=np.int64)
+    flips = np.zeros(3, dtype=np.int64)
+    inside = np.array([True, True, False])
+    # reach 1.5, far 2.5: point 3 (1 m away) comes in, point 2 (2 m) stays in, point 1 (3 m) goes out
+    n = gate_flips(x, inside, 1.5, 2.5, rows, idx, np.zeros((0, 4)), flips)
+    assert sorted(flips[:n].tolist()) == [0, 2]
+    # a moving box right beside point 1 keeps it in
+    n = gate_flips(x, inside, 1.5, 2.5, rows, idx, np.array([[0.5, -0.2, 0.8, 0.2]]), flips)
+    assert sorted(flips[:n].tolist()) == [2]
+    # a NaN position keeps its shape in
+    x[2] = np.nan
+    n = gate_flips(x, inside, 1.5, 2.5, rows, idx, np.zeros((0, 4)), flips)
+    assert sorted(flips[:n].tolist()) == [2]
