@@ -83,6 +83,74 @@ def test_a_crate_thrown_at_a_hanging_rope_hits_it_as_with_every_shape_in(kind):
     _consistent(gated)
 
 
+def _thrown_then_slowed(kind: str, gate: bool) -> World:
+    """The crate thrown at the hanging rope; just outside the reach of a 60 Hz frame the physics
+    rate drops to 10 Hz (a live parameter): the next frame's reach is six times longer."""
+    world = World(box_level([crate(x=12.0, y=25.0, mass=2.0)], spawn=(20.0, 22.0)),
+                  {"rope.type": kind, "rope.mass": 2.0})
+    assert world.attach((20.0, 29.5)).ok
+    if not gate:
+        _ungated(world)
+    world.step(30)
+    box = world.objects.bodies[0]
+    box.position, box.velocity = (12.0, 25.0), (15.0, 0.0)
+    while box.position.x < 18.3:
+        world.step()
+    world.set_params({"physics.rate": 10, "physics.substeps": 8})
+    world.step(3)
+    return world
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_a_lower_rate_set_while_a_crate_flies_at_the_rope_still_lets_it_hit(kind):
+    gated, full = _thrown_then_slowed(kind, True), _thrown_then_slowed(kind, False)
+    assert full.objects.bodies[0].velocity.x < 14.9  # the reference: it hit the rope
+    assert np.allclose(np.array(gated.objects.bodies[0].velocity), np.array(full.objects.bodies[0].velocity),
+                       atol=1e-5)
+    assert np.allclose(gated.rope.points(), full.rope.points(), atol=1e-6)
+
+
+def _crate_respawned_onto_the_rope(kind: str, gate: bool) -> World:
+    """A crate whose start is where the rope hangs leaves the level; the World's fault check puts it
+    back at its start, after the frame's substeps, onto points whose shapes were out."""
+    world = World(box_level([crate(x=20.2, y=25.0, mass=2.0)], spawn=(30.0, 1.0)), {"rope.type": kind})
+    world.step(90)  # the crate falls from its start to the floor
+    av = world.avatar.body
+    av.position, av.velocity = (20.0, 22.0), (0.0, 0.0)
+    assert world.attach((20.0, 29.5)).ok
+    if not gate:
+        _ungated(world)
+    world.step(30)
+    world.objects.bodies[0].position = (-10.0, 5.0)  # out of the level: respawned at (20.2, 25)
+    world.step()
+    assert any(e["kind"] == "object_fault" for e in world.pop_events())
+    world.step(5)
+    return world
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_a_crate_respawned_onto_the_rope_meets_its_points_at_the_next_frame(kind):
+    gated, full = _crate_respawned_onto_the_rope(kind, True), _crate_respawned_onto_the_rope(kind, False)
+    assert gated.rope.gate.count_in() < len(gated.rope.shapes)  # the gate still holds some out
+    assert np.allclose(gated.rope.points(), full.rope.points(), atol=1e-6)
+    assert np.allclose(np.array(gated.objects.bodies[0].position), np.array(full.objects.bodies[0].position),
+                       atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_a_shape_swapped_in_for_a_level_shape_opens_the_gate(kind):
+    world = scenes.pendulum(kind, 10.0, 60.0, {"rope.segment_length": 0.1})
+    world.step(20)
+    assert not world.rope.gate.open
+    body = pymunk.Body(0.05, pymunk.moment_for_box(0.05, (0.4, 0.4)))
+    body.position = (20.6, 20.0)
+    box = pymunk.Poly.create_box(body, (0.4, 0.4))
+    world.space.add(body, box)
+    world.space.remove(world.level_shapes[-1])  # the same count of shapes as before
+    world.step()
+    assert world.rope.gate.open and world.rope.gate.count_in() == len(world.rope.shapes)
+
+
 @pytest.mark.parametrize("kind", CHAINS)
 def test_a_shape_the_gate_does_not_know_opens_it_for_good(kind):
     world = scenes.pendulum(kind, 10.0, 60.0, {"rope.segment_length": 0.1})
@@ -99,8 +167,9 @@ def test_a_shape_the_gate_does_not_know_opens_it_for_good(kind):
 @pytest.mark.parametrize("kind", CHAINS)
 def test_reeling_in_and_out_with_shapes_held_out_keeps_the_space_consistent(kind):
     world = scenes.hanging(kind, length=8.0, params={"rope.reel_speed": 3.0})
+    assert world.rope.gate.count_in() == len(world.rope.shapes)  # (every shape in until the first frame)
     baseline = {"bodies": len(world.space.bodies) - len(world.rope.bodies),
-                "shapes": world.rope.gate.partners}
+                "shapes": len(world.space.shapes) - len(world.rope.shapes)}
     world.step(10)
     assert world.rope.gate.count_in() < len(world.rope.shapes)
     for move, frames in ((1, 60), (-1, 90)):  # out, then in past where it started

@@ -42,9 +42,10 @@ class CoreSim:
     """A rope_sim World (scenes.*) as a Sim.
 
     ``bare=True`` steps the World's own pymunk space and rope in the loop a bare-space baseline
-    runs (per substep: the rope's forces, ``space.step``, the rope's projection; per frame its
-    bookkeeping), without the World's per-frame glue (avatar control, reel, contact and event
-    checks), so its cost compares like with like with a chain of pymunk or Box2D joints.
+    runs (per frame the rope's preparation, per substep: the rope's forces, ``space.step``, the
+    rope's projection; per frame its bookkeeping), without the World's per-frame glue (avatar
+    control, reel, contact and event checks), so its cost compares like with like with a chain of
+    pymunk or Box2D joints.
     Faults are then checked in ``check()``, outside the timed step, as World.step would.
     """
 
@@ -72,6 +73,7 @@ class CoreSim:
         n = max(p["physics.substeps"], rope.substeps_needed(dt))
         h = dt / n
         self.substeps_taken += n
+        rope.pre_frame(dt)
         if hook is not None:
             hook(0, 0.0)
         for k in range(n):

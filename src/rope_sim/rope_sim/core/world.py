@@ -337,6 +337,7 @@ class World:
             self.avatar.jump(p)
         if rope is not None:
             self._reel(rope, dt)
+            rope.pre_frame(dt)
         # 2. substeps
         on_rope = rope is not None
         peak = 0.0  # the highest tension of the frame's substeps: a jerk snaps a rope too

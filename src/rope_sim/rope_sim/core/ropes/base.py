@@ -141,6 +141,9 @@ class Rope(ABC):
         ``physics.substeps``). 1 unless a rope model asks for more."""
         return 1
 
+    def pre_frame(self, dt: float) -> None:
+        """Once per frame of ``dt`` seconds, after the commands and before the substeps."""
+
     def post_frame(self, dt: float) -> None:
         """Once per frame after the substeps (bookkeeping, events)."""
 

@@ -514,9 +514,9 @@ class ChainRope(Rope):
         weight = mass * abs(self.ctx.space.gravity[1])
         return holds(pull, grip, weight)
 
-    def post_frame(self, dt: float) -> None:
+    def pre_frame(self, dt: float) -> None:
         """The shape gate (shape_gate.py): only the points near a block or an object keep their
-        collision shape in the space for the next frame."""
+        collision shape in the space this frame (at its step, after anything moved from outside)."""
         gate = self.gate
         if gate.open:
             return

@@ -3,16 +3,17 @@
 A rope point's circle collides with the level's blocks and the level's objects only (ROPE_FILTER),
 yet Chipmunk updates and re-indexes every shape in its broadphase every substep, whether or not
 anything is near it: at 200 links the points' shapes were about three quarters of ``space.step``
-(measured in docs/limits.md). Once a frame the gate measures each point's distance to the blocks
-and to the moving objects' boxes, and keeps its shape in the space only within a reach that the
-point and the objects cannot cross in a frame at their current speeds (with slack); a shape out of
-the space is added back before anything can touch it. A point far from everything collides with
-nothing either way, and its body, mass and motion do not depend on its shape, so the motion is
-the same as with every shape in (tests/core/test_shape_gate.py).
+(docs/design/ropes.md). At the start of each frame (after anything was moved from outside, with
+that frame's step) the gate measures each point's distance to the blocks and to the moving
+objects' boxes, and keeps its shape in the space only within a reach that the point and the
+objects cannot cross in two frames at their current speeds or falling from rest (with slack); a
+shape out of the space is added back before anything can touch it. A point far from everything
+collides with nothing either way, and its body, mass and motion do not depend on its shape, so
+the motion is the same as with every shape in (tests/core/test_shape_gate.py).
 
 The gate needs to know every shape a point could hit. ``RopeContext.partners`` counts the shapes
-the blocks and objects stand for; when the space holds any other shape (a user added one), the
-gate opens for good and every shape stays in.
+the blocks and objects stand for; when the space holds any other shape (a user added one: the
+space's newest shape or its count changed), the gate opens for good and every shape stays in.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from pymunk._chipmunk_cffi import lib
 
 from ..jit import kernel
 
-REACH_SLACK = 0.25  # m of reach beyond what the speeds cover in a frame (a jerk, the contact slop)
+REACH_SLACK = 0.25  # m of reach beyond what speed and gravity cover (a jerk, a push)
 REACH_FRAMES = 2.0  # the frames of travel at the current speeds the reach covers
 REACH_OUT = 2.0  # a shape leaves the space beyond this many reaches (hysteresis: no flicker)
 
@@ -71,10 +72,11 @@ _NO_INDEX = np.zeros(0, dtype=np.int64)
 class ShapeGate:
     """Which of a chain's point shapes are in the space (``inside``, one per rope body)."""
 
-    def __init__(self, count: int, partners: int | None, enabled: bool = True):
+    def __init__(self, count: int, partners: int | None):
         self.inside = np.ones(count, dtype=bool)
         self.partners = partners
-        self.open = not enabled or partners is None  # open: every shape stays in the space
+        self.open = partners is None  # open: every shape stays in the space
+        self._last = None  # the space's newest shape after the gate's last update (a user's new one is newer)
         self._flips = np.zeros(count, dtype=np.int64)
         self._in = count
 
@@ -103,15 +105,23 @@ class ShapeGate:
         if self.open:
             return
         finite, lo_x, hi_x, lo_y, hi_y, _, speed = summary
-        # (pymunk's private dict and Chipmunk's getter: Space.shapes and .collision_slop cost more)
-        if not finite or len(space._shapes) != self.partners + self._in:
+        # (pymunk's private dict, in the order shapes were added, and Chipmunk's getters: Space.shapes,
+        # .collision_slop and .gravity cost more). A shape added since the last update is the newest,
+        # one removed changes the count: either way the gate no longer knows every shape.
+        known = space._shapes
+        if (not finite or len(known) != self.partners + self._in
+                or (self._last is not None and next(reversed(known), None) is not self._last)):
             self.open_up(space, shapes)  # (a rope about to fault keeps every shape in, too)
             return
         boxes, fastest = _NO_BOXES, 0.0
         if objects is not None and objects.boxes:
             boxes, fastest = _moving_boxes(objects)
         slop = lib.cpSpaceGetCollisionSlop(space._space)
-        reach = radius + 2.0 * slop + REACH_FRAMES * dt * (speed + fastest) + REACH_SLACK
+        g = lib.cpSpaceGetGravity(space._space)
+        travel = REACH_FRAMES * dt
+        # what a point or an object at ``speed`` (or starting from rest under gravity) covers in that time
+        reach = (radius + 2.0 * slop + travel * (speed + fastest) + 0.5 * math.hypot(g.x, g.y) * travel * travel
+                 + REACH_SLACK)
         if not math.isfinite(reach):
             self.open_up(space, shapes)
             return
@@ -132,6 +142,7 @@ class ShapeGate:
                     space.add(shapes[k])
                     self._in += 1
                 inside[k] = not inside[k]
+        self._last = next(reversed(known), None)
 
     def count_in(self) -> int:
         """How many of the points' shapes are in the space."""
