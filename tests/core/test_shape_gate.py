@@ -199,3 +199,50 @@ def test_gate_flips_takes_a_shape_in_within_reach_and_out_beyond_the_far_reach()
     x[2] = np.nan
     n = gate_flips(x, inside, 1.5, 2.5, rows, idx, np.zeros((0, 4)), flips)
     assert sorted(flips[:n].tolist()) == [2]
+
+
+def test_the_grid_kernel_flips_what_the_scan_of_every_block_flips():
+    # a large level's gate (BlockGrid cells) against the scan of all its blocks, at random points,
+    # some far outside the grid and one at a coordinate too large for an integer cell
+    from rope_sim.core.ropes.contact import BlockSet
+    from rope_sim.core.ropes.shape_gate import gate_flips_grid
+
+    rng = np.random.default_rng(7)
+
+    class B:
+        def __init__(self, x0, y0, w, h):
+            self.x0, self.y0, self.x1, self.y1 = x0, y0, x0 + w, y0 + h
+
+    blocks = BlockSet([B(*rng.uniform(0, 60, 2), *rng.uniform(0.2, 3.0, 2)) for _ in range(300)])
+    grid = blocks.grid
+    assert grid is not None
+    pts = np.concatenate(([0j], rng.uniform(-10, 70, 400) + 1j * rng.uniform(-10, 70, 400), [1e300 + 5j, 0j]))
+    x = pts.view(np.float64)
+    inside = rng.random(len(pts) - 2) < 0.5
+    boxes = np.array([[30.0, 30.0, 31.0, 31.0]])
+    a, b = np.zeros(len(inside), dtype=np.int64), np.zeros(len(inside), dtype=np.int64)
+    for reach in (0.3, 1.1, 2.9):
+        n = gate_flips(x, inside, reach, 2.0 * reach, blocks.rows, blocks.every, boxes, a)
+        m = gate_flips_grid(x, inside, reach, 2.0 * reach, grid.rows, grid.blocks, grid.start, grid.nx, grid.ny,
+                            grid.ox, grid.oy, grid.cell, boxes, b)
+        assert 0 < n < len(inside)
+        assert sorted(a[:n].tolist()) == sorted(b[:m].tolist())
+
+
+@pytest.mark.parametrize("kind", CHAINS)
+def test_a_swing_through_a_field_of_pegs_on_a_large_level_hits_them_as_with_every_shape_in(kind):
+    # 96 one-tile pegs (a level of 64 blocks or more looks its blocks up by grid cell)
+    pegs = [(c, r) for c in range(30, 78, 4) for r in range(16, 48, 4)]
+    level = scenes.open_box(extra_solid=pegs)
+    assert len(level.blocks) >= 64
+    gated = scenes.pendulum(kind, length=8.0, angle_deg=80.0, level=level)
+    full = _ungated(scenes.pendulum(kind, length=8.0, angle_deg=80.0, level=level))
+    assert gated.block_set.grid is not None
+    fewest, most = len(gated.rope.shapes), 0
+    for _ in range(90):
+        gated.step()
+        full.step()
+        fewest, most = min(fewest, gated.rope.gate.count_in()), max(most, gated.rope.gate.count_in())
+        _consistent(gated)
+    assert fewest < most  # shapes went out and came back in as the rope swept the pegs
+    assert np.allclose(gated.rope.points(), full.rope.points(), atol=1e-6)

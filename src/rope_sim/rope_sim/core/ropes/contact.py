@@ -36,7 +36,7 @@ class BlockSet:
         self._cand: tuple | None = None
         # a large level's blocks by grid cell, so that a look-up costs what the box holds, not the level
         self._grid = BlockGrid(self.rows) if arr.shape[0] >= GRID_MIN_BLOCKS else None
-        self._all = np.arange(arr.shape[0], dtype=np.int64)
+        self.every = np.arange(arr.shape[0], dtype=np.int64)  # every block's index, for a scan of them all
 
     def near(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray:
         """Indices of the blocks overlapping a box (the rope's bounds), in ascending order."""
@@ -45,12 +45,10 @@ class BlockSet:
             return np.flatnonzero((self.x0 < hi_x) & (self.x1 > lo_x) & (self.y0 < hi_y) & (self.y1 > lo_y))
         return found
 
-    def around(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> np.ndarray:
-        """Indices (int64) of blocks that include every block overlapping a box: all of them on a
-        small level (a scan of them all costs about what the grid does), else ``near``'s."""
-        if self._grid is None:
-            return self._all
-        return self.near(lo_x, lo_y, hi_x, hi_y).astype(np.int64, copy=False)
+    @property
+    def grid(self) -> "BlockGrid | None":
+        """The blocks by grid cell on a large level, else None (a scan of them all costs less)."""
+        return self._grid
 
     def _candidates(self, count, radius, movable, lo_x, hi_x, lo_y, hi_y) -> tuple:
         rad = np.broadcast_to(np.asarray(radius, dtype=float), (count,))

@@ -28,6 +28,7 @@ from ..jit import kernel
 REACH_SLACK = 0.25  # m of reach beyond what speed and gravity cover (a jerk, a push)
 REACH_FRAMES = 2.0  # the frames of travel at the current speeds the reach covers
 REACH_OUT = 2.0  # a shape leaves the space beyond this many reaches (hysteresis: no flicker)
+MAX_REACH = 1e4  # m: a larger reach opens the gate (a level is smaller than this)
 
 
 @kernel
@@ -37,31 +38,73 @@ def gate_flips(x, inside, reach_in, reach_out, rows, idx, boxes, flips):
     has its shape in the space when ``inside[k]``; it enters when a block (``rows`` (4, n) x0, y0,
     x1, y1, those at ``idx``) or a moving box (``boxes`` (m, 4) lo x, lo y, hi x, hi y) lies
     within ``reach_in`` of it, and leaves when none lies within ``reach_out``. Writes the ``k``
-    to flip into ``flips`` and returns how many (a NaN distance keeps the shape in)."""
+    to flip into ``flips`` and returns how many (a NaN point keeps its shape in)."""
     count = 0
-    r_in2, r_out2 = reach_in * reach_in, reach_out * reach_out
     for k in range(inside.shape[0]):
         px, py = x[2 * k + 2], x[2 * k + 3]
-        best = math.inf
-        for j in range(idx.shape[0]):
-            b = idx[j]
-            dx = max(rows[0, b] - px, px - rows[2, b], 0.0)
-            dy = max(rows[1, b] - py, py - rows[3, b], 0.0)
-            best = min(best, dx * dx + dy * dy)
-        for j in range(boxes.shape[0]):
-            dx = max(boxes[j, 0] - px, px - boxes[j, 2], 0.0)
-            dy = max(boxes[j, 1] - py, py - boxes[j, 3], 0.0)
-            best = min(best, dx * dx + dy * dy)
-        if px != px or py != py:  # (a NaN point: its shape stays in)
-            want = True
-        elif inside[k]:
-            want = best <= r_out2
-        else:
-            want = best <= r_in2
+        r = reach_out if inside[k] else reach_in
+        want = px != px or py != py or near_box(px, py, r, boxes)
+        j = 0
+        while not want and j < idx.shape[0]:
+            want = within(px, py, r, rows, idx[j])
+            j += 1
         if want != inside[k]:
             flips[count] = k
             count += 1
     return count
+
+
+@kernel
+def gate_flips_grid(x, inside, reach_in, reach_out, rows, blocks, start, nx, ny, ox, oy, cell, boxes, flips):
+    """``gate_flips`` on a large level: each point tests only the blocks a BlockGrid (``blocks``,
+    ``start``, ``nx`` × ``ny`` cells of side ``cell`` from ``ox``, ``oy``) lists in the cells its
+    reach spans, so a point costs what is near it, not what the level holds."""
+    count = 0
+    for k in range(inside.shape[0]):
+        px, py = x[2 * k + 2], x[2 * k + 3]
+        r = reach_out if inside[k] else reach_in
+        want = px != px or py != py or near_box(px, py, r, boxes)
+        if not want:
+            i0 = max(cell_of(px - r, ox, cell, nx), 0)
+            i1 = min(cell_of(px + r, ox, cell, nx), nx - 1)
+            j = max(cell_of(py - r, oy, cell, ny), 0)
+            j1 = min(cell_of(py + r, oy, cell, ny), ny - 1)
+            while not want and j <= j1 and i0 <= i1:
+                c = start[j * nx + i0]
+                while not want and c < start[j * nx + i1 + 1]:
+                    want = within(px, py, r, rows, blocks[c])
+                    c += 1
+                j += 1
+        if want != inside[k]:
+            flips[count] = k
+            count += 1
+    return count
+
+
+@kernel
+def cell_of(v, origin, cell, n):
+    """The grid cell of coordinate ``v`` (finite), -1 below the grid, ``n`` above it (clipped as a
+    float first: a huge coordinate would overflow the integer)."""
+    return int(min(max(math.floor((v - origin) / cell), -1.0), float(n)))
+
+
+@kernel
+def within(px, py, r, rows, b):
+    """Whether block ``b`` of ``rows`` lies within ``r`` of the point."""
+    dx = max(rows[0, b] - px, px - rows[2, b], 0.0)
+    dy = max(rows[1, b] - py, py - rows[3, b], 0.0)
+    return dx * dx + dy * dy <= r * r
+
+
+@kernel
+def near_box(px, py, r, boxes):
+    """Whether one of the moving ``boxes`` (rows lo x, lo y, hi x, hi y) lies within ``r`` of the point."""
+    for j in range(boxes.shape[0]):
+        dx = max(boxes[j, 0] - px, px - boxes[j, 2], 0.0)
+        dy = max(boxes[j, 1] - py, py - boxes[j, 3], 0.0)
+        if dx * dx + dy * dy <= r * r:
+            return True
+    return False
 
 
 _NO_BOXES = np.zeros((0, 4))
@@ -104,7 +147,7 @@ class ShapeGate:
         speed). With an unknown shape in the space the gate opens and every shape goes in."""
         if self.open:
             return
-        finite, lo_x, hi_x, lo_y, hi_y, _, speed = summary
+        finite, _, _, _, _, _, speed = summary
         # (pymunk's private dict, in the order shapes were added, and Chipmunk's getters: Space.shapes,
         # .collision_slop and .gravity cost more). A shape added since the last update is the newest,
         # one removed changes the count: either way the gate no longer knows every shape.
@@ -122,16 +165,18 @@ class ShapeGate:
         # what a point or an object at ``speed`` (or starting from rest under gravity) covers in that time
         reach = (radius + 2.0 * slop + travel * (speed + fastest) + 0.5 * math.hypot(g.x, g.y) * travel * travel
                  + REACH_SLACK)
-        if not math.isfinite(reach):
+        if not reach < MAX_REACH:  # (NaN too: something moves absurdly fast, keep every shape in)
             self.open_up(space, shapes)
             return
         far = REACH_OUT * reach
-        if blocks is None:
-            rows, idx = _NO_ROWS, _NO_INDEX
-        else:
-            rows, idx = blocks.rows, blocks.around(lo_x - far, lo_y - far, hi_x + far, hi_y + far)
         flips = self._flips
-        n = gate_flips(x.view(np.float64), self.inside, reach, far, rows, idx, boxes, flips)
+        grid = None if blocks is None else blocks.grid
+        if grid is not None:
+            n = gate_flips_grid(x.view(np.float64), self.inside, reach, far, grid.rows, grid.blocks, grid.start,
+                                grid.nx, grid.ny, grid.ox, grid.oy, grid.cell, boxes, flips)
+        else:
+            rows, idx = (_NO_ROWS, _NO_INDEX) if blocks is None else (blocks.rows, blocks.every)
+            n = gate_flips(x.view(np.float64), self.inside, reach, far, rows, idx, boxes, flips)
         if n:
             inside = self.inside
             for k in flips[:n].tolist():
