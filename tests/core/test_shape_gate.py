@@ -12,12 +12,18 @@ import pytest
 
 from rope_sim import scenes
 from rope_sim.core.ropes import RopeOptions
-from rope_sim.core.ropes.shape_gate import gate_flips
+from rope_sim.core.ropes.shape_gate import gate_flips as _gate_flips
 from rope_sim.core.world import World
 
 from test_objects import box_level, crate
 
 CHAINS = ["spring", "rigid"]
+
+
+def gate_flips(x, inside, reach_in, reach_out, rows, idx, boxes, flips):
+    """The kernel scanning the blocks at ``idx`` (no grid)."""
+    return _gate_flips(x, inside, reach_in, reach_out, rows, idx, np.zeros(0, dtype=np.int64), 0, 0, 0.0, 0.0, 1.0,
+                       boxes, flips)
 
 
 def _ungated(world: World) -> World:
@@ -205,7 +211,6 @@ def test_the_grid_kernel_flips_what_the_scan_of_every_block_flips():
     # a large level's gate (BlockGrid cells) against the scan of all its blocks, at random points,
     # some far outside the grid and one at a coordinate too large for an integer cell
     from rope_sim.core.ropes.contact import BlockSet
-    from rope_sim.core.ropes.shape_gate import gate_flips_grid
 
     rng = np.random.default_rng(7)
 
@@ -223,8 +228,8 @@ def test_the_grid_kernel_flips_what_the_scan_of_every_block_flips():
     a, b = np.zeros(len(inside), dtype=np.int64), np.zeros(len(inside), dtype=np.int64)
     for reach in (0.3, 1.1, 2.9):
         n = gate_flips(x, inside, reach, 2.0 * reach, blocks.rows, blocks.every, boxes, a)
-        m = gate_flips_grid(x, inside, reach, 2.0 * reach, grid.rows, grid.blocks, grid.start, grid.nx, grid.ny,
-                            grid.ox, grid.oy, grid.cell, boxes, b)
+        m = _gate_flips(x, inside, reach, 2.0 * reach, grid.rows, grid.blocks, grid.start, grid.nx, grid.ny,
+                        grid.ox, grid.oy, grid.cell, boxes, b)
         assert 0 < n < len(inside)
         assert sorted(a[:n].tolist()) == sorted(b[:m].tolist())
 

@@ -32,22 +32,32 @@ MAX_REACH = 1e4  # m: a larger reach opens the gate (a level is smaller than thi
 
 
 @kernel
-def gate_flips(x, inside, reach_in, reach_out, rows, idx, boxes, flips):
+def gate_flips(x, inside, reach_in, reach_out, rows, listed, start, nx, ny, ox, oy, cell, boxes, flips):
     """The points whose shape should enter or leave the space: point ``k + 1`` of the chain ``x``
     (complex positions viewed as float pairs: the anchor first, the avatar last, neither gated)
     has its shape in the space when ``inside[k]``; it enters when a block (``rows`` (4, n) x0, y0,
-    x1, y1, those at ``idx``) or a moving box (``boxes`` (m, 4) lo x, lo y, hi x, hi y) lies
-    within ``reach_in`` of it, and leaves when none lies within ``reach_out``. Writes the ``k``
-    to flip into ``flips`` and returns how many (a NaN point keeps its shape in)."""
+    x1, y1) or a moving box (``boxes`` (m, 4) lo x, lo y, hi x, hi y) lies within ``reach_in`` of
+    it, and leaves when none lies within ``reach_out``. The blocks: with ``nx`` 0 those at
+    ``listed``; else a BlockGrid's (``listed`` its blocks by cell from ``start``, ``nx`` × ``ny``
+    cells of side ``cell`` from ``ox``, ``oy``), of which a point tests those in the cells its reach
+    spans, so that it costs what is near it, not what the level holds. Writes the ``k`` to flip
+    into ``flips`` and returns how many (a NaN point keeps its shape in)."""
     count = 0
     for k in range(inside.shape[0]):
         px, py = x[2 * k + 2], x[2 * k + 3]
         r = reach_out if inside[k] else reach_in
         want = px != px or py != py or near_box(px, py, r, boxes)
-        j = 0
-        while not want and j < idx.shape[0]:
-            want = within(px, py, r, rows, idx[j])
-            j += 1
+        if not want:
+            if nx == 0:
+                want = near_listed(px, py, r, rows, listed, 0, listed.shape[0])
+            else:
+                i0 = max(cell_of(px - r, ox, cell, nx), 0)
+                i1 = min(cell_of(px + r, ox, cell, nx), nx - 1)
+                j = max(cell_of(py - r, oy, cell, ny), 0)
+                j1 = min(cell_of(py + r, oy, cell, ny), ny - 1)
+                while not want and j <= j1 and i0 <= i1:
+                    want = near_listed(px, py, r, rows, listed, start[j * nx + i0], start[j * nx + i1 + 1])
+                    j += 1
         if want != inside[k]:
             flips[count] = k
             count += 1
@@ -55,30 +65,15 @@ def gate_flips(x, inside, reach_in, reach_out, rows, idx, boxes, flips):
 
 
 @kernel
-def gate_flips_grid(x, inside, reach_in, reach_out, rows, blocks, start, nx, ny, ox, oy, cell, boxes, flips):
-    """``gate_flips`` on a large level: each point tests only the blocks a BlockGrid (``blocks``,
-    ``start``, ``nx`` × ``ny`` cells of side ``cell`` from ``ox``, ``oy``) lists in the cells its
-    reach spans, so a point costs what is near it, not what the level holds."""
-    count = 0
-    for k in range(inside.shape[0]):
-        px, py = x[2 * k + 2], x[2 * k + 3]
-        r = reach_out if inside[k] else reach_in
-        want = px != px or py != py or near_box(px, py, r, boxes)
-        if not want:
-            i0 = max(cell_of(px - r, ox, cell, nx), 0)
-            i1 = min(cell_of(px + r, ox, cell, nx), nx - 1)
-            j = max(cell_of(py - r, oy, cell, ny), 0)
-            j1 = min(cell_of(py + r, oy, cell, ny), ny - 1)
-            while not want and j <= j1 and i0 <= i1:
-                c = start[j * nx + i0]
-                while not want and c < start[j * nx + i1 + 1]:
-                    want = within(px, py, r, rows, blocks[c])
-                    c += 1
-                j += 1
-        if want != inside[k]:
-            flips[count] = k
-            count += 1
-    return count
+def near_listed(px, py, r, rows, listed, first, stop):
+    """Whether one of the blocks ``listed[first:stop]`` of ``rows`` lies within ``r`` of the point."""
+    for c in range(first, stop):
+        b = listed[c]
+        dx = max(rows[0, b] - px, px - rows[2, b], 0.0)
+        dy = max(rows[1, b] - py, py - rows[3, b], 0.0)
+        if dx * dx + dy * dy <= r * r:
+            return True
+    return False
 
 
 @kernel
@@ -86,14 +81,6 @@ def cell_of(v, origin, cell, n):
     """The grid cell of coordinate ``v`` (finite), -1 below the grid, ``n`` above it (clipped as a
     float first: a huge coordinate would overflow the integer)."""
     return int(min(max(math.floor((v - origin) / cell), -1.0), float(n)))
-
-
-@kernel
-def within(px, py, r, rows, b):
-    """Whether block ``b`` of ``rows`` lies within ``r`` of the point."""
-    dx = max(rows[0, b] - px, px - rows[2, b], 0.0)
-    dy = max(rows[1, b] - py, py - rows[3, b], 0.0)
-    return dx * dx + dy * dy <= r * r
 
 
 @kernel
@@ -172,11 +159,12 @@ class ShapeGate:
         flips = self._flips
         grid = None if blocks is None else blocks.grid
         if grid is not None:
-            n = gate_flips_grid(x.view(np.float64), self.inside, reach, far, grid.rows, grid.blocks, grid.start,
-                                grid.nx, grid.ny, grid.ox, grid.oy, grid.cell, boxes, flips)
+            n = gate_flips(x.view(np.float64), self.inside, reach, far, grid.rows, grid.blocks, grid.start,
+                           grid.nx, grid.ny, grid.ox, grid.oy, grid.cell, boxes, flips)
         else:
-            rows, idx = (_NO_ROWS, _NO_INDEX) if blocks is None else (blocks.rows, blocks.every)
-            n = gate_flips(x.view(np.float64), self.inside, reach, far, rows, idx, boxes, flips)
+            rows, every = (_NO_ROWS, _NO_INDEX) if blocks is None else (blocks.rows, blocks.every)
+            n = gate_flips(x.view(np.float64), self.inside, reach, far, rows, every, _NO_INDEX, 0, 0, 0.0, 0.0, 1.0,
+                           boxes, flips)
         if n:
             inside = self.inside
             for k in flips[:n].tolist():
