@@ -183,6 +183,8 @@ def test_reeling_in_and_out_with_shapes_held_out_keeps_the_space_consistent(kind
         for _ in range(frames):
             world.step()
             _consistent(world)
+    assert not world.rope.gate.open  # the rope's own new points are not a stranger's shapes
+    assert world.rope.gate.count_in() < len(world.rope.shapes)
     assert world.release()
     assert len(world.space.bodies) == baseline["bodies"]
     assert len(world.space.shapes) == baseline["shapes"]

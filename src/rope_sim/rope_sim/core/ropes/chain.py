@@ -134,7 +134,7 @@ class ChainRope(Rope):
         self.shapes.insert(index, shape)
         gate = getattr(self, "gate", None)  # (None while __init__ adds the first points)
         if gate is not None:
-            gate.insert(index)
+            gate.insert(index, self.ctx.space)
 
     def _remove_node(self, index: int) -> None:
         body, shape = self.bodies.pop(index), self.shapes.pop(index)

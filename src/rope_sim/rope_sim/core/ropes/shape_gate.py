@@ -111,11 +111,15 @@ class ShapeGate:
         self._in = count
 
     # --- the rope's points come and go (reeling) --------------------------------------
-    def insert(self, index: int) -> None:
-        """A new point at ``index``, its shape just added to the space."""
+    def insert(self, index: int, space: pymunk.Space) -> None:
+        """A new point at ``index``, its shape just added to ``space`` (now the space's newest)."""
         self.inside = np.insert(self.inside, index, True)
         self._flips = np.zeros(len(self.inside), dtype=np.int64)
         self._in += 1
+        newest = reversed(space._shapes)
+        shape, before = next(newest, None), next(newest, None)
+        if before is self._last:  # (else another shape came first: the next update opens the gate)
+            self._last = shape
 
     def pop(self, index: int) -> bool:
         """Forget point ``index``; returns whether its shape is in the space."""
