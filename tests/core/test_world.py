@@ -228,7 +228,6 @@ def test_fire_replaces_the_rope_and_release_restores_counts():
     world.set_input(0, 0)  # holding up would reel out
     with_rope = world.counts()
     world.step(30)
-    assert world.counts()["shapes"] < with_rope["shapes"]  # the points far from the blocks hold no shape
     world.set_input(0, 1)
     assert world.fire().ok  # replace
     world.set_input(0, 0)

@@ -138,8 +138,7 @@ class ChainRope(Rope):
 
     def _remove_node(self, index: int) -> None:
         body, shape = self.bodies.pop(index), self.shapes.pop(index)
-        if self.gate.pop(index):
-            self.ctx.space.remove(shape)
+        self.gate.remove(index, shape, self.ctx.space)
         self.ctx.space.remove(body)
 
     def _rechoose(self) -> None:

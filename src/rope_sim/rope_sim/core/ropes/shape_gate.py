@@ -28,16 +28,22 @@ from ..jit import kernel
 REACH_SLACK = 0.25  # m of reach beyond what speed and gravity cover (a jerk, a push)
 REACH_FRAMES = 2.0  # the frames of travel at the current speeds the reach covers
 REACH_OUT = 2.0  # a shape leaves the space beyond this many reaches (hysteresis: no flicker)
+LEAVE_FRAMES = 30  # frames in a row beyond REACH_OUT before a shape leaves (adding one back costs ~10 µs)
 MAX_REACH = 1e4  # m: a larger reach opens the gate (a level is smaller than this)
+# A shorter chain keeps every shape in: the gate's own frame (about 3-5 µs, and ~10 µs to add a
+# shape back) costs about what holding a few dozen shapes out saves (measured: docs/limits.md).
+MIN_POINTS = 64
 
 
 @kernel
-def gate_flips(x, inside, reach_in, reach_out, rows, listed, start, nx, ny, ox, oy, cell, boxes, flips):
+def gate_flips(x, inside, away, leave, reach_in, reach_out, rows, listed, start, nx, ny, ox, oy, cell, boxes,
+               flips):
     """The points whose shape should enter or leave the space: point ``k + 1`` of the chain ``x``
     (complex positions viewed as float pairs: the anchor first, the avatar last, neither gated)
     has its shape in the space when ``inside[k]``; it enters when a block (``rows`` (4, n) x0, y0,
     x1, y1) or a moving box (``boxes`` (m, 4) lo x, lo y, hi x, hi y) lies within ``reach_in`` of
-    it, and leaves when none lies within ``reach_out``. The blocks: with ``nx`` 0 those at
+    it, and leaves when none has lain within ``reach_out`` for ``leave`` calls in a row (``away``
+    counts them per point, from 0 whenever something is near). The blocks: with ``nx`` 0 those at
     ``listed``; else a BlockGrid's (``listed`` its blocks by cell from ``start``, ``nx`` × ``ny``
     cells of side ``cell`` from ``ox``, ``oy``), of which a point tests those in the cells its reach
     spans, so that it costs what is near it, not what the level holds. Writes the ``k`` to flip
@@ -58,9 +64,17 @@ def gate_flips(x, inside, reach_in, reach_out, rows, listed, start, nx, ny, ox, 
                 while not want and j <= j1 and i0 <= i1:
                     want = near_listed(px, py, r, rows, listed, start[j * nx + i0], start[j * nx + i1 + 1])
                     j += 1
-        if want != inside[k]:
-            flips[count] = k
-            count += 1
+        if want:
+            away[k] = 0
+            if not inside[k]:
+                flips[count] = k
+                count += 1
+        elif inside[k]:
+            away[k] += 1
+            if away[k] >= leave:
+                away[k] = 0
+                flips[count] = k
+                count += 1
     return count
 
 
@@ -108,12 +122,14 @@ class ShapeGate:
         self.open = partners is None  # open: every shape stays in the space
         self._last = None  # the space's newest shape after the gate's last update (a user's new one is newer)
         self._flips = np.zeros(count, dtype=np.int64)
+        self._away = np.zeros(count, dtype=np.int64)  # gate_flips' frames in a row with nothing near
         self._in = count
 
     # --- the rope's points come and go (reeling) --------------------------------------
     def insert(self, index: int, space: pymunk.Space) -> None:
         """A new point at ``index``, its shape just added to ``space`` (now the space's newest)."""
         self.inside = np.insert(self.inside, index, True)
+        self._away = np.insert(self._away, index, 0)
         self._flips = np.zeros(len(self.inside), dtype=np.int64)
         self._in += 1
         newest = reversed(space._shapes)
@@ -121,13 +137,18 @@ class ShapeGate:
         if before is self._last:  # (else another shape came first: the next update opens the gate)
             self._last = shape
 
-    def pop(self, index: int) -> bool:
-        """Forget point ``index``; returns whether its shape is in the space."""
-        was = bool(self.inside[index])
+    def remove(self, index: int, shape: pymunk.Shape, space: pymunk.Space) -> None:
+        """Point ``index`` goes (reeling in): its shape leaves ``space`` if it is in."""
+        if self.inside[index]:
+            known = space._shapes
+            newest = next(reversed(known), None) is shape
+            space.remove(shape)
+            self._in -= 1
+            if newest and shape is self._last:  # (the one before it was there at the last update)
+                self._last = next(reversed(known), None)
         self.inside = np.delete(self.inside, index)
-        self._in -= was
+        self._away = np.delete(self._away, index)
         self._flips = np.zeros(len(self.inside), dtype=np.int64)
-        return was
 
     # --- once a frame ---------------------------------------------------------------------
     def update(self, space: pymunk.Space, shapes: list, x: np.ndarray, summary: tuple, dt: float,
@@ -147,6 +168,11 @@ class ShapeGate:
                 or (self._last is not None and next(reversed(known), None) is not self._last)):
             self.open_up(space, shapes)  # (a rope about to fault keeps every shape in, too)
             return
+        if len(self.inside) < MIN_POINTS:
+            if self._in < len(self.inside):  # (reeled in below it: every shape back, the gate idle)
+                self._put_back(space, shapes)
+                self._last = next(reversed(known), None)
+            return
         boxes, fastest = _NO_BOXES, 0.0
         if objects is not None and objects.boxes:
             boxes, fastest = _moving_boxes(objects)
@@ -163,12 +189,12 @@ class ShapeGate:
         flips = self._flips
         grid = None if blocks is None else blocks.grid
         if grid is not None:
-            n = gate_flips(x.view(np.float64), self.inside, reach, far, grid.rows, grid.blocks, grid.start,
-                           grid.nx, grid.ny, grid.ox, grid.oy, grid.cell, boxes, flips)
+            n = gate_flips(x.view(np.float64), self.inside, self._away, LEAVE_FRAMES, reach, far, grid.rows,
+                           grid.blocks, grid.start, grid.nx, grid.ny, grid.ox, grid.oy, grid.cell, boxes, flips)
         else:
             rows, every = (_NO_ROWS, _NO_INDEX) if blocks is None else (blocks.rows, blocks.every)
-            n = gate_flips(x.view(np.float64), self.inside, reach, far, rows, every, _NO_INDEX, 0, 0, 0.0, 0.0, 1.0,
-                           boxes, flips)
+            n = gate_flips(x.view(np.float64), self.inside, self._away, LEAVE_FRAMES, reach, far, rows, every,
+                           _NO_INDEX, 0, 0, 0.0, 0.0, 1.0, boxes, flips)
         if n:
             inside = self.inside
             for k in flips[:n].tolist():
@@ -187,11 +213,15 @@ class ShapeGate:
 
     def open_up(self, space: pymunk.Space, shapes: list) -> None:
         """Put every shape back in the space and keep them there."""
+        self._put_back(space, shapes)
+        self.open = True
+
+    def _put_back(self, space: pymunk.Space, shapes: list) -> None:
         for k in np.flatnonzero(~self.inside):
             space.add(shapes[k])
         self.inside[:] = True
+        self._away[:] = 0
         self._in = len(self.inside)
-        self.open = True
 
 
 def _moving_boxes(objects) -> tuple[np.ndarray, float]:

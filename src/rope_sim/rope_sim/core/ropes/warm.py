@@ -71,9 +71,9 @@ def _chain_motion() -> None:
     body_mirror.scatter(memory, slots, x, v)
     chain_solver.state_summary(z, z)
     for nx in (0, 1):  # (a scan of listed blocks, a grid's cells: one specialization)
-        shape_gate.gate_flips(z.view(np.float64), np.ones(2, dtype=bool), 0.5, 1.0, np.zeros((4, 1)),
-                              np.zeros(1, dtype=np.intp), np.zeros(2, dtype=np.intp), nx, 1, 0.0, 0.0, 2.0,
-                              np.zeros((1, 4)), np.zeros(2, dtype=np.int64))
+        shape_gate.gate_flips(z.view(np.float64), np.ones(2, dtype=bool), np.zeros(2, dtype=np.int64), 30, 0.5,
+                              1.0, np.zeros((4, 1)), np.zeros(1, dtype=np.intp), np.zeros(2, dtype=np.intp), nx, 1,
+                              0.0, 0.0, 2.0, np.zeros((1, 4)), np.zeros(2, dtype=np.int64))
     holds(np.complex128(0.1 + 0.2j), 1.0, 5.0)
 
     class _Block:  # a block the middle point sits in
