@@ -28,7 +28,7 @@ from ..jit import kernel
 REACH_SLACK = 0.25  # m of reach beyond what speed and gravity cover (a jerk, a push)
 REACH_FRAMES = 2.0  # the frames of travel at the current speeds the reach covers
 REACH_OUT = 2.0  # a shape leaves the space beyond this many reaches (hysteresis: no flicker)
-LEAVE_FRAMES = 30  # frames in a row beyond REACH_OUT before a shape leaves (adding one back costs ~10 µs)
+LEAVE_FRAMES = 30  # frames in a row beyond REACH_OUT before a shape that was near leaves (adding one back costs ~10 µs)
 MAX_REACH = 1e4  # m: a larger reach opens the gate (a level is smaller than this)
 # A shorter chain keeps every shape in: the gate's own frame (about 3-5 µs, and ~10 µs to add a
 # shape back) costs about what holding a few dozen shapes out saves (measured: docs/limits.md).
@@ -122,14 +122,16 @@ class ShapeGate:
         self.open = partners is None  # open: every shape stays in the space
         self._last = None  # the space's newest shape after the gate's last update (a user's new one is newer)
         self._flips = np.zeros(count, dtype=np.int64)
-        self._away = np.zeros(count, dtype=np.int64)  # gate_flips' frames in a row with nothing near
+        # gate_flips' frames in a row with nothing near; a new point counts as long away (its shape
+        # leaves at once if nothing is near: the wait is for shapes that were near something)
+        self._away = np.full(count, LEAVE_FRAMES, dtype=np.int64)
         self._in = count
 
     # --- the rope's points come and go (reeling) --------------------------------------
     def insert(self, index: int, space: pymunk.Space) -> None:
         """A new point at ``index``, its shape just added to ``space`` (now the space's newest)."""
         self.inside = np.insert(self.inside, index, True)
-        self._away = np.insert(self._away, index, 0)
+        self._away = np.insert(self._away, index, LEAVE_FRAMES)
         self._flips = np.zeros(len(self.inside), dtype=np.int64)
         self._in += 1
         newest = reversed(space._shapes)
