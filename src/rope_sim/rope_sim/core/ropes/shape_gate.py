@@ -9,7 +9,9 @@ objects' boxes, and keeps its shape in the space only within a reach that the po
 objects cannot cross in two frames at their current speeds or falling from rest (with slack); a
 shape out of the space is added back before anything can touch it. A point far from everything
 collides with nothing either way, and its body, mass and motion do not depend on its shape, so
-the motion is the same as with every shape in (tests/core/test_shape_gate.py).
+the motion is the same as with every shape in (tests/core/test_shape_gate.py). A shape that was
+near something leaves only after LEAVE_FRAMES frames away, and a chain of fewer than MIN_POINTS
+points keeps every shape in: below that the gate costs about what it saves.
 
 The gate needs to know every shape a point could hit. ``RopeContext.partners`` counts the shapes
 the blocks and objects stand for; when the space holds any other shape (a user added one: the
@@ -31,7 +33,7 @@ REACH_OUT = 2.0  # a shape leaves the space beyond this many reaches (hysteresis
 LEAVE_FRAMES = 30  # frames in a row beyond REACH_OUT before a shape that was near leaves (adding one back costs ~10 µs)
 MAX_REACH = 1e4  # m: a larger reach opens the gate (a level is smaller than this)
 # A shorter chain keeps every shape in: the gate's own frame (about 3-5 µs, and ~10 µs to add a
-# shape back) costs about what holding a few dozen shapes out saves (measured: docs/limits.md).
+# shape back) costs about what holding a few dozen shapes out saves (measured: docs/design/ropes.md).
 MIN_POINTS = 64
 
 
